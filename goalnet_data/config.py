@@ -1,0 +1,184 @@
+"""Feature configuration: the paper's constants in one frozen place.
+
+Every default cites the section of Zhang et al., "Map-Adaptive Goal-Based Trajectory Prediction" (CoRL 2020)
+it comes from. Values the paper does not fix are marked "not in the paper" with the reason for the choice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+from typing import Any
+
+from goalnet_data.map.lane_graph import LaneType
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalConfig:
+    """Goal proposal (Sec. 3.1, App. A.2 "Path Generation").
+
+    Attributes:
+        search_radius_m: r, starting lanes are those whose centerline passes within r of the box centroid
+            (App. A.2: r = 2 m).
+        path_length_m: d, lane sequences are followed out to this distance (App. A.2: d = 80 m).
+        point_spacing_m: sampling interval of the path points (App. A.2: 1 m).
+        heading_filter_rad: not in the paper (default None = no filter, as in the paper). When set, a starting
+            lane is kept only if its direction at the projection differs from the actor's yaw by at most this.
+        max_paths: not in the paper. Cap on goal paths per actor, so that a dense lane graph cannot explode;
+            paths beyond the cap are dropped in DFS order and counted in ``GoalStats.truncated_actors``.
+        lane_types: lane types vehicles may follow (vehicles use VEHICLE and BUS lanes, never BIKE lanes).
+    """
+
+    search_radius_m: float = 2.0
+    path_length_m: float = 80.0
+    point_spacing_m: float = 1.0
+    heading_filter_rad: float | None = None
+    max_paths: int = 32
+    lane_types: tuple[LaneType, ...] = (LaneType.VEHICLE, LaneType.BUS)
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if not self.search_radius_m > 0:
+            raise ValueError(f"GoalConfig.search_radius_m must be > 0, got {self.search_radius_m}")
+        if not self.point_spacing_m > 0 or not self.path_length_m >= 2 * self.point_spacing_m:
+            raise ValueError(
+                f"GoalConfig needs point_spacing_m > 0 and path_length_m >= 2 * point_spacing_m, "
+                f"got {self.point_spacing_m}, {self.path_length_m}"
+            )
+        if self.heading_filter_rad is not None and not 0 < self.heading_filter_rad <= math.pi:
+            raise ValueError(f"GoalConfig.heading_filter_rad must be in (0, pi], got {self.heading_filter_rad}")
+        if self.max_paths < 1:
+            raise ValueError(f"GoalConfig.max_paths must be >= 1, got {self.max_paths}")
+
+    @property
+    def num_points(self) -> int:
+        """Points per goal path: d / spacing (80). Point j lies at along-track j * spacing."""
+        return int(round(self.path_length_m / self.point_spacing_m))
+
+
+@dataclasses.dataclass(frozen=True)
+class KinematicsConfig:
+    """Finite-difference state estimation (not fixed by the paper; matches nuscenes-devkit's PredictHelper).
+
+    Attributes:
+        window_s: velocity is the backward difference of positions ``window_s`` apart and acceleration the
+            backward difference of two such velocities (2 Hz keyframes: the previous annotation, as the devkit).
+    """
+
+    window_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if not self.window_s > 0:
+            raise ValueError(f"KinematicsConfig.window_s must be > 0, got {self.window_s}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TimingConfig:
+    """Time horizons (Sec. 3: 2 s history, 6 s future; App. A.2: rollout at 2 Hz over 6 s).
+
+    Attributes:
+        future_steps: ground-truth future points (6 s at 2 Hz = 12).
+        future_step_s: spacing of future and rollout points (2 Hz).
+        rollout_steps: kinematic rollout points (App. A.2: 2 Hz for 6 s = 12).
+        history_s: past horizon (Sec. 3: 2 s).
+        history_step_s: history spacing (App. A.2 uses 10 Hz on the internal data; nuScenes keyframes are 2 Hz).
+        match_tolerance_s: a track frame within this of a wanted time is taken as is; otherwise the track is
+            linearly interpolated between its bracketing valid frames if they are at most ``max_gap_s`` apart.
+        max_gap_s: longest gap between valid frames that is interpolated.
+    """
+
+    future_steps: int = 12
+    future_step_s: float = 0.5
+    rollout_steps: int = 12
+    history_s: float = 2.0
+    history_step_s: float = 0.5
+    match_tolerance_s: float = 0.05
+    max_gap_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if self.future_steps < 1 or self.rollout_steps < 1:
+            raise ValueError("TimingConfig.future_steps and rollout_steps must be >= 1")
+        if not (self.future_step_s > 0 and self.history_step_s > 0 and self.history_s >= 0):
+            raise ValueError("TimingConfig step sizes must be > 0 and history_s >= 0")
+
+    @property
+    def history_steps(self) -> int:
+        """Past points excluding the current one (2 s at 2 Hz = 4)."""
+        return int(round(self.history_s / self.history_step_s))
+
+
+@dataclasses.dataclass(frozen=True)
+class LabelConfig:
+    """Path auto-labeling (App. A.1).
+
+    Attributes:
+        tolerance_m: paths whose max cross-track deviation is within this of the minimum are also followed
+            (App. A.1: 0.1 m; inclusive).
+        max_deviation_m: the minimum must be strictly below this for any path to be followed (App. A.1: 5.0 m).
+    """
+
+    tolerance_m: float = 0.1
+    max_deviation_m: float = 5.0
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if self.tolerance_m < 0 or not self.max_deviation_m > 0:
+            raise ValueError("LabelConfig needs tolerance_m >= 0 and max_deviation_m > 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class RasterConfig:
+    """Path-relative raster (Sec. 3.3, App. A.2: (8, 80, 4), 1 m x 1 m cells, 20 closest actors).
+
+    Attributes:
+        along_cells: cells along the path (80, 1 m each, the path start at the first cell's rear edge).
+        cross_cells: cells across the path (4, the path on the central line between cells 1 and 2).
+        cell_size_m: cell edge (1 m).
+        num_neighbors: closest other actors drawn (20).
+        light_lateral_range_m: not in the paper. A traffic light that names no controlled lane is drawn where its
+            position projects onto the path, if it lies within this cross-track distance.
+    """
+
+    along_cells: int = 80
+    cross_cells: int = 4
+    cell_size_m: float = 1.0
+    num_neighbors: int = 20
+    light_lateral_range_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if self.along_cells < 1 or self.cross_cells < 1 or not self.cell_size_m > 0 or self.num_neighbors < 0:
+            raise ValueError("RasterConfig needs positive cell counts and size, num_neighbors >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class FeatureConfig:
+    """Everything the per-actor features depend on. Passed whole; hashed into build fingerprints."""
+
+    goals: GoalConfig = dataclasses.field(default_factory=GoalConfig)
+    kinematics: KinematicsConfig = dataclasses.field(default_factory=KinematicsConfig)
+    timing: TimingConfig = dataclasses.field(default_factory=TimingConfig)
+    labels: LabelConfig = dataclasses.field(default_factory=LabelConfig)
+    raster: RasterConfig = dataclasses.field(default_factory=RasterConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (Enums by name)."""
+        return _jsonable(dataclasses.asdict(self))
+
+    def canonical_json(self) -> str:
+        """Canonical JSON (sorted keys, no spaces): the input of config hashes."""
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, enum.Enum):
+        return value.name
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    return value

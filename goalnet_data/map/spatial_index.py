@@ -1,0 +1,144 @@
+"""A uniform-grid index over polyline segments: "which polylines pass within r of p".
+
+Every segment is registered in each grid cell its bounding box touches. A query gathers the segments of the
+cells that the query disc's bounding box touches and measures exact point-to-segment distances, so results
+are exact whatever the cell size; the cell size only trades memory for candidates per query.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_KEY_STRIDE = np.int64(1 << 31)
+
+
+class NearbyPolylines(NamedTuple):
+    """Polylines within a radius of a query point, sorted by polyline index.
+
+    Attributes:
+        index: (K,) int64 polyline indices.
+        distance_m: (K,) distance from the point to the polyline.
+        along_m: (K,) arc length of the closest point along the polyline (first closest segment on ties).
+    """
+
+    index: IntArray
+    distance_m: Array
+    along_m: Array
+
+
+class SegmentGrid:
+    """Grid index over the segments of many polylines stored flat (CSR).
+
+    Args:
+        points: (P, 2) float64, all polylines' points concatenated.
+        offsets: (N + 1,) int64, polyline i is ``points[offsets[i]:offsets[i + 1]]`` (at least 2 points each).
+        cum_m: (P,) arc length of each point within its polyline.
+        cell_size_m: grid cell edge.
+    """
+
+    def __init__(self, points: Array, offsets: IntArray, cum_m: Array, cell_size_m: float = 8.0) -> None:
+        """Build the index in O(total segments) numpy work."""
+        if not cell_size_m > 0:
+            raise ValueError(f"SegmentGrid: cell_size_m must be > 0, got {cell_size_m}")
+        self.cell_size_m = float(cell_size_m)
+        counts = np.diff(offsets)
+        if (counts < 2).any():
+            raise ValueError("SegmentGrid: every polyline needs at least 2 points")
+        # segment j runs from point j to point j + 1, excluding the last point of every polyline
+        is_start = np.ones(len(points), dtype=bool)
+        is_start[offsets[1:] - 1] = False
+        start_idx = np.flatnonzero(is_start)
+        self._a = points[start_idx]
+        self._v = points[start_idx + 1] - self._a
+        self._len2 = np.maximum(np.einsum("ij,ij->i", self._v, self._v), 1e-24)
+        self._seg_poly = np.repeat(np.arange(len(counts), dtype=np.int64), counts - 1)
+        self._seg_cum = cum_m[start_idx]
+        self._n_polylines = len(counts)
+        lo = np.floor(np.minimum(self._a, self._a + self._v) / self.cell_size_m).astype(np.int64)
+        hi = np.floor(np.maximum(self._a, self._a + self._v) / self.cell_size_m).astype(np.int64)
+        nx = hi[:, 0] - lo[:, 0] + 1
+        ny = hi[:, 1] - lo[:, 1] + 1
+        n_cells = nx * ny
+        seg_rep = np.repeat(np.arange(len(self._a), dtype=np.int64), n_cells)
+        first = np.repeat(np.cumsum(n_cells) - n_cells, n_cells)
+        local = np.arange(len(seg_rep), dtype=np.int64) - first
+        ny_rep = ny[seg_rep]
+        cx = lo[seg_rep, 0] + local // ny_rep
+        cy = lo[seg_rep, 1] + local % ny_rep
+        keys = self._key(cx, cy)
+        order = np.argsort(keys, kind="stable")
+        keys = keys[order]
+        self._cell_segments = seg_rep[order]
+        self._cell_keys, self._cell_start = np.unique(keys, return_index=True)
+        self._cell_end = np.append(self._cell_start[1:], len(keys))
+
+    @staticmethod
+    def _key(cx: IntArray, cy: IntArray) -> IntArray:
+        return (cx + _KEY_STRIDE // 2) * _KEY_STRIDE + (cy + _KEY_STRIDE // 2)
+
+    @property
+    def num_segments(self) -> int:
+        """Number of indexed segments."""
+        return len(self._a)
+
+    def _candidates(self, x: float, y: float, radius_m: float) -> IntArray:
+        cs = self.cell_size_m
+        x0, x1 = int(np.floor((x - radius_m) / cs)), int(np.floor((x + radius_m) / cs))
+        y0, y1 = int(np.floor((y - radius_m) / cs)), int(np.floor((y + radius_m) / cs))
+        cx, cy = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1), indexing="ij")
+        keys = self._key(cx.ravel().astype(np.int64), cy.ravel().astype(np.int64))
+        n = len(self._cell_keys)
+        if n == 0:
+            return np.zeros(0, dtype=np.int64)
+        pos = np.searchsorted(self._cell_keys, keys)
+        pos = pos[self._cell_keys[np.minimum(pos, n - 1)] == keys]
+        if len(pos) == 0:
+            return np.zeros(0, dtype=np.int64)
+        if len(pos) == 1:
+            return self._cell_segments[self._cell_start[pos[0]] : self._cell_end[pos[0]]]
+        return np.unique(
+            np.concatenate([self._cell_segments[self._cell_start[i] : self._cell_end[i]] for i in pos])
+        )
+
+    def query(self, x: float, y: float, radius_m: float) -> NearbyPolylines:
+        """Polylines whose nearest point is within ``radius_m`` (inclusive) of ``(x, y)``.
+
+        Args:
+            x: query x, metres.
+            y: query y, metres.
+            radius_m: search radius, >= 0.
+
+        Returns:
+            :class:`NearbyPolylines`, one entry per polyline, sorted by index.
+        """
+        if not radius_m >= 0:
+            raise ValueError(f"SegmentGrid.query: radius_m must be >= 0, got {radius_m}")
+        seg = self._candidates(float(x), float(y), float(radius_m))
+        if len(seg) == 0:
+            empty = np.zeros(0)
+            return NearbyPolylines(np.zeros(0, dtype=np.int64), empty, empty)
+        a, v = self._a[seg], self._v[seg]
+        dx, dy = x - a[:, 0], y - a[:, 1]
+        t = np.clip((dx * v[:, 0] + dy * v[:, 1]) / self._len2[seg], 0.0, 1.0)
+        ex, ey = dx - t * v[:, 0], dy - t * v[:, 1]
+        dist = np.sqrt(ex * ex + ey * ey)
+        hit = dist <= radius_m
+        if not hit.any():
+            empty = np.zeros(0)
+            return NearbyPolylines(np.zeros(0, dtype=np.int64), empty, empty)
+        seg, dist, t = seg[hit], dist[hit], t[hit]
+        poly = self._seg_poly[seg]
+        # per polyline keep the closest segment; on ties the earliest segment (segments are in path order)
+        order = np.lexsort((seg, dist, poly))
+        poly, seg, dist, t = poly[order], seg[order], dist[order], t[order]
+        first = np.ones(len(poly), dtype=bool)
+        first[1:] = poly[1:] != poly[:-1]
+        seg, dist, t = seg[first], dist[first], t[first]
+        along = self._seg_cum[seg] + t * np.sqrt(self._len2[seg])
+        return NearbyPolylines(poly[first], dist, along)

@@ -1,0 +1,40 @@
+"""The source-agnostic scene every source adapter ends at."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from goalnet_data.map.controls import StopLine, TrafficLight
+from goalnet_data.map.lane_graph import LaneGraph
+from goalnet_data.scene.tracks import AgentTracks
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """One scene: agent tracks, the lane graph and traffic controls, all in one world frame.
+
+    Attributes:
+        scene_id: source scene id (nuScenes scene token, MCAP file stem).
+        map_name: name of the map the scene is on.
+        tracks: :class:`AgentTracks`.
+        lanes: :class:`LaneGraph`.
+        stop_lines: stop lines of the map (all of them or those near the scene).
+        traffic_lights: traffic lights with their states over the scene.
+    """
+
+    scene_id: str
+    map_name: str
+    tracks: AgentTracks
+    lanes: LaneGraph
+    stop_lines: tuple[StopLine, ...] = ()
+    traffic_lights: tuple[TrafficLight, ...] = ()
+
+    def __post_init__(self) -> None:
+        """Check that traffic lights name lanes of the graph."""
+        object.__setattr__(self, "stop_lines", tuple(self.stop_lines))
+        object.__setattr__(self, "traffic_lights", tuple(self.traffic_lights))
+        ids = set(self.lanes.lane_ids)
+        for light in self.traffic_lights:
+            missing = [lid for lid in light.lane_ids if lid not in ids]
+            if missing:
+                raise ValueError(f"scene {self.scene_id}: traffic light {light.id!r} controls unknown lanes {missing}")
