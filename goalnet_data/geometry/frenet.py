@@ -98,7 +98,9 @@ def _points(points: ArrayLike, name: str) -> Array:
     return q
 
 
-def path_from_world(points: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None) -> PathCoordinates:
+def path_from_world(
+    points: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None, extend_ends: bool = False
+) -> PathCoordinates:
     """Project world points into the frame of a path (the paper's operator Pi_rho, Eqs. 1-2).
 
     Vectorized over T points and any leading batch shape: ``points`` (..., T, 2) against ``path`` (..., L, 2),
@@ -108,6 +110,9 @@ def path_from_world(points: ArrayLike, path: ArrayLike, path_valid: ArrayLike | 
         points: (..., T, 2) world points.
         path: (..., L, 2) path points.
         path_valid: (..., L) bool, valid prefix of each path; None means all valid.
+        extend_ends: False (the paper's operator): points beyond an end project onto that end.
+            True: the first and last segments are extended into rays, so such points get ``a < 0`` or
+            ``a > length`` and :func:`world_from_path` inverts the projection everywhere.
 
     Returns:
         :class:`PathCoordinates` with arrays of shape (..., T).
@@ -128,7 +133,13 @@ def path_from_world(points: ArrayLike, path: ArrayLike, path_valid: ArrayLike | 
     qv = q @ np.swapaxes(v, -1, -2)  # (..., T, S)
     sv = np.einsum("...si,...si->...s", s0, v)[..., None, :]  # (..., 1, S)
     qsv = qv - sv  # (q - s0) . v
-    t = np.clip(qsv / len2[..., None, :], 0.0, 1.0)  # (..., T, S)
+    if extend_ends:
+        seg_idx = np.arange(v.shape[-2])
+        lower = np.where(seg_idx == 0, -np.inf, 0.0)  # (S,)
+        upper = np.where(seg_idx == (prep.n_valid[..., None] - 2), np.inf, 1.0)  # (..., S)
+        t = np.clip(qsv / len2[..., None, :], lower, upper[..., None, :])
+    else:
+        t = np.clip(qsv / len2[..., None, :], 0.0, 1.0)  # (..., T, S)
     qs = q @ np.swapaxes(s0, -1, -2)  # (..., T, S)
     dq = np.einsum("...ti,...ti->...t", q, q)[..., None] - 2.0 * qs + np.einsum("...si,...si->...s", s0, s0)[..., None, :]
     dist2 = dq - 2.0 * t * qsv + t * t * len2[..., None, :]

@@ -126,6 +126,10 @@ class LaneGraph:
         cum = np.cumsum(step)
         self.cum_m: Array = cum - np.repeat(cum[self.offsets[:-1]], counts) if n else cum
         self.length_m: Array = self.cum_m[self.offsets[1:] - 1] if n else np.zeros(0)
+        # flat_arc_m: one increasing coordinate over all lanes (lane i starts at lane_base_m[i]; lanes are
+        # 1 m apart), so one np.interp samples any lane at any arc length: interp(base + s, flat_arc_m, x).
+        self.lane_base_m: Array = np.concatenate([[0.0], np.cumsum(self.length_m + 1.0)[:-1]]) if n else np.zeros(0)
+        self.flat_arc_m: Array = self.cum_m + np.repeat(self.lane_base_m, counts) if n else np.zeros(0)
         succ_lists = [sorted(set(int(s) for s in ss)) for ss in successors]
         for i, ss in enumerate(succ_lists):
             if any(s < 0 or s >= n for s in ss):

@@ -75,8 +75,12 @@ class SegmentGrid:
         order = np.argsort(keys, kind="stable")
         keys = keys[order]
         self._cell_segments = seg_rep[order]
-        self._cell_keys, self._cell_start = np.unique(keys, return_index=True)
-        self._cell_end = np.append(self._cell_start[1:], len(keys))
+        cell_keys, cell_start = np.unique(keys, return_index=True)
+        cell_end = np.append(cell_start[1:], len(keys))
+        segs = self._cell_segments
+        self._cells: dict[int, IntArray] = {
+            int(k): segs[a:b] for k, a, b in zip(cell_keys.tolist(), cell_start.tolist(), cell_end.tolist(), strict=True)
+        }
 
     @staticmethod
     def _key(cx: IntArray, cy: IntArray) -> IntArray:
@@ -91,20 +95,19 @@ class SegmentGrid:
         cs = self.cell_size_m
         x0, x1 = int(np.floor((x - radius_m) / cs)), int(np.floor((x + radius_m) / cs))
         y0, y1 = int(np.floor((y - radius_m) / cs)), int(np.floor((y + radius_m) / cs))
-        cx, cy = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1), indexing="ij")
-        keys = self._key(cx.ravel().astype(np.int64), cy.ravel().astype(np.int64))
-        n = len(self._cell_keys)
-        if n == 0:
+        half = int(_KEY_STRIDE // 2)
+        stride = int(_KEY_STRIDE)
+        found = [
+            arr
+            for cx in range(x0, x1 + 1)
+            for cy in range(y0, y1 + 1)
+            if (arr := self._cells.get((cx + half) * stride + (cy + half))) is not None
+        ]
+        if not found:
             return np.zeros(0, dtype=np.int64)
-        pos = np.searchsorted(self._cell_keys, keys)
-        pos = pos[self._cell_keys[np.minimum(pos, n - 1)] == keys]
-        if len(pos) == 0:
-            return np.zeros(0, dtype=np.int64)
-        if len(pos) == 1:
-            return self._cell_segments[self._cell_start[pos[0]] : self._cell_end[pos[0]]]
-        return np.unique(
-            np.concatenate([self._cell_segments[self._cell_start[i] : self._cell_end[i]] for i in pos])
-        )
+        if len(found) == 1:
+            return found[0]
+        return np.unique(np.concatenate(found))
 
     def query(self, x: float, y: float, radius_m: float) -> NearbyPolylines:
         """Polylines whose nearest point is within ``radius_m`` (inclusive) of ``(x, y)``.

@@ -1,0 +1,173 @@
+"""Per-actor features of one frame: goals, rollout, path-frame future, auto-labels and rasters.
+
+:func:`compute_frame_features` is the single entry point every source and the shard writer use. It works on
+all target actors of a frame at once, so that the projections of every goal path run as one batched numpy
+call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from goalnet_data.config import FeatureConfig
+from goalnet_data.geometry.frenet import path_from_world
+from goalnet_data.goals import GoalPaths, GoalStats, propose_goals
+from goalnet_data.kinematics import AgentStates, estimate_states
+from goalnet_data.labels import PathLabels, auto_label
+from goalnet_data.raster import Neighbors, SceneControls, path_rasters
+from goalnet_data.rollout import kinematic_rollout
+from goalnet_data.samples import future_window, history_window
+from goalnet_data.scene.scene import Scene
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameFeatures:
+    """Features of A target actors at one frame; P goal paths in total (see :class:`GoalPaths`).
+
+    Attributes:
+        frame: frame index.
+        timestamp_us: frame time.
+        agents: (A,) indices of the target actors in the scene's tracks.
+        states: (A,) :class:`AgentStates` of the targets.
+        history_xy: (A, H + 1, 2) world positions, oldest first, the current one last.
+        history_valid: (A, H + 1).
+        future_xy: (A, F, 2) world ground-truth future.
+        future_valid: (A, F).
+        rollout_xy: (A, R, 2) world kinematic rollout.
+        goals: :class:`GoalPaths` (world frame).
+        rollout_ac: (P, R, 2) rollout in each path's frame [along, cross] (the edge feature).
+        future_ac: (P, F, 2) ground-truth future in each path's frame (zeros where invalid).
+        labels: :class:`PathLabels`.
+        rasters: (P, 8, 80, 4) float32.
+        goal_stats: goal-proposal counters of this frame.
+    """
+
+    frame: int
+    timestamp_us: int
+    agents: IntArray
+    states: AgentStates
+    history_xy: Array
+    history_valid: NDArray[np.bool_]
+    future_xy: Array
+    future_valid: NDArray[np.bool_]
+    rollout_xy: Array
+    goals: GoalPaths
+    rollout_ac: Array
+    future_ac: Array
+    labels: PathLabels
+    rasters: NDArray[np.float32]
+    goal_stats: GoalStats
+
+
+def _subset(states: AgentStates, idx: IntArray) -> AgentStates:
+    return AgentStates(**{f.name: getattr(states, f.name)[idx] for f in dataclasses.fields(AgentStates)})
+
+
+def closest_neighbors(states: AgentStates, targets: IntArray, k: int) -> Neighbors:
+    """The k actors closest to each target (box centres, current frame), excluding the target itself.
+
+    Args:
+        states: states of all A agents of the scene at the frame.
+        targets: (A',) target agent indices.
+        k: slots per target.
+
+    Returns:
+        :class:`Neighbors` with (A', k) arrays; unfilled slots invalid.
+    """
+    n_t = len(targets)
+    cand = np.flatnonzero(states.valid)
+    out_idx = np.zeros((n_t, k), dtype=np.int64)
+    ok = np.zeros((n_t, k), dtype=bool)
+    if k > 0 and len(cand) > 1 and n_t:
+        d = np.hypot(*(states.xy[targets][:, None, :] - states.xy[cand][None, :, :]).transpose(2, 0, 1))
+        d = np.where(cand[None, :] == targets[:, None], np.inf, d)
+        kk = min(k, len(cand))
+        part = np.argpartition(d, kk - 1, axis=1)[:, :kk] if kk < len(cand) else np.tile(np.arange(len(cand)), (n_t, 1))
+        part_d = np.take_along_axis(d, part, axis=1)
+        order = np.argsort(part_d, axis=1, kind="stable")
+        part, part_d = np.take_along_axis(part, order, axis=1), np.take_along_axis(part_d, order, axis=1)
+        out_idx[:, :kk] = cand[part]
+        ok[:, :kk] = np.isfinite(part_d)
+    speed = states.speed
+    return Neighbors(
+        xy=np.where(ok[..., None], states.xy[out_idx], 0.0),
+        yaw=np.where(ok, states.yaw[out_idx], 0.0),
+        speed=np.where(ok, speed[out_idx], 0.0),
+        length=np.where(ok, states.length[out_idx], 0.0),
+        width=np.where(ok, states.width[out_idx], 0.0),
+        valid=ok,
+    )
+
+
+def compute_frame_features(
+    scene: Scene,
+    frame: int,
+    agents: ArrayLike,
+    config: FeatureConfig | None = None,
+    controls: SceneControls | None = None,
+) -> FrameFeatures:
+    """Compute every per-actor feature of the paper for ``agents`` at ``frame``.
+
+    Args:
+        scene: the scene.
+        frame: frame index.
+        agents: (A,) indices of target actors; each must be valid at ``frame``.
+        config: feature configuration; defaults to the paper's.
+        controls: the scene's prepared controls (pass it when calling for many frames of one scene).
+
+    Returns:
+        :class:`FrameFeatures`.
+    """
+    cfg = config or FeatureConfig()
+    tracks = scene.tracks
+    targets = np.asarray(agents, dtype=np.int64).reshape(-1)
+    if len(targets) and not tracks.valid[targets, frame].all():
+        bad = int(targets[~tracks.valid[targets, frame]][0])
+        raise ValueError(f"scene {scene.scene_id}: agent {tracks.ids[bad]} is not valid at frame {frame}")
+    ctrl = controls or SceneControls.build(scene.lanes, scene.stop_lines, scene.traffic_lights)
+    all_states = estimate_states(tracks, frame, cfg.kinematics)
+    states = _subset(all_states, targets)
+    timing = cfg.timing
+    hist_xy, hist_ok = history_window(tracks, targets, frame, timing)
+    fut_xy, fut_ok = future_window(tracks, targets, frame, timing)
+    rollout = kinematic_rollout(states.xy, states.velocity, states.acceleration, timing.rollout_steps, timing.future_step_s)
+    goals, stats = propose_goals(scene.lanes, states.xy, states.yaw, cfg.goals)
+    n_paths = goals.num_paths
+    r, f = timing.rollout_steps, timing.future_steps
+    if n_paths:
+        pts = np.concatenate([rollout[goals.actor], fut_xy[goals.actor]], axis=1)  # (P, R + F, 2)
+        proj = path_from_world(pts, goals.points, goals.valid)
+        ac = np.stack([proj.along_m, proj.cross_m], axis=-1)
+        rollout_ac = ac[:, :r]
+        future_ac = np.where(fut_ok[goals.actor][..., None], ac[:, r:], 0.0)
+        cross_future = proj.cross_m[:, r:]
+    else:
+        rollout_ac = np.zeros((0, r, 2))
+        future_ac = np.zeros((0, f, 2))
+        cross_future = np.zeros((0, f))
+    labels = auto_label(cross_future, fut_ok, goals.path_offsets, cfg.labels)
+    neighbors = closest_neighbors(all_states, targets, cfg.raster.num_neighbors)
+    rasters = path_rasters(goals, neighbors, ctrl, int(tracks.timestamps_us[frame]), cfg.raster)
+    return FrameFeatures(
+        frame=frame,
+        timestamp_us=int(tracks.timestamps_us[frame]),
+        agents=targets,
+        states=states,
+        history_xy=hist_xy,
+        history_valid=hist_ok,
+        future_xy=fut_xy,
+        future_valid=fut_ok,
+        rollout_xy=rollout,
+        goals=goals,
+        rollout_ac=rollout_ac,
+        future_ac=future_ac,
+        labels=labels,
+        rasters=rasters,
+        goal_stats=stats,
+    )

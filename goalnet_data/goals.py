@@ -1,0 +1,289 @@
+"""Goal proposal (Sec. 3.1, App. A.2): lane-following goal paths for each actor.
+
+For an actor with box centroid p:
+
+1. Starting lanes are the lanes of an allowed type (``GoalConfig.lane_types``) whose centerline passes within
+   r of p (``search_radius_m``; optional heading filter, off by default as in the paper).
+2. Each path starts at p's projection onto its starting lane (the closest centerline point) and follows
+   successors depth-first until it covers ``(num_points - 1) * spacing`` metres, the along-track of its last
+   sample (79 m for d = 80 m at 1 m). Every root-to-leaf lane sequence is one goal path.
+3. A sequence ends early at a lane with no successors (the map's end) or when every successor is already on
+   the sequence (a cycle: roundabouts, loops; counted in ``GoalStats.cycle_stops``). Such a path keeps its
+   true length; samples past it are marked invalid (and extrapolated straight, so arrays stay finite).
+4. Paths with fewer than two valid samples are dropped, exact duplicates (same samples) are removed, the
+   rest are put in a canonical geometric order (so renaming or reordering lanes changes nothing) and capped at
+   ``max_paths`` per actor (capped actors counted in ``GoalStats.truncated_actors``).
+
+Zero goals is a valid outcome. Samples lie at along-track ``j * spacing``, j = 0 .. num_points - 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from goalnet_data.config import GoalConfig
+from goalnet_data.geometry.transforms import wrap_angle
+from goalnet_data.map.lane_graph import LaneGraph
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_ENUMERATION_FACTOR = 4
+"""DFS enumerates up to this many times ``max_paths`` leaves before the canonical order and the cap."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalPaths:
+    """Goal paths of A actors, flattened to P paths sorted by actor.
+
+    Attributes:
+        points: (P, L, 2) float64 world points, point j at along-track j * spacing.
+        valid: (P, L) bool, a prefix of at least 2 points.
+        length_m: (P,) true path length from its start (may exceed the last valid sample by < spacing).
+        actor: (P,) int64, index of the actor (0..A-1) the path belongs to, ascending.
+        path_offsets: (A + 1,) int64, actor a owns paths ``path_offsets[a]:path_offsets[a + 1]``.
+        lane_offsets: (P + 1,) int64 CSR into ``lane_index`` / ``lane_start_m``.
+        lane_index: (sum K_p,) int64 lane indices (into the LaneGraph) of each path, in order.
+        lane_start_m: (sum K_p,) along-track where each lane begins on the path (< 0 for the first lane).
+        spacing_m: along-track distance between consecutive points.
+    """
+
+    points: Array
+    valid: NDArray[np.bool_]
+    length_m: Array
+    actor: IntArray
+    path_offsets: IntArray
+    lane_offsets: IntArray
+    lane_index: IntArray
+    lane_start_m: Array
+    spacing_m: float
+
+    @property
+    def num_paths(self) -> int:
+        """P."""
+        return len(self.actor)
+
+    def counts(self) -> IntArray:
+        """(A,) goal paths per actor."""
+        out: IntArray = np.diff(self.path_offsets)
+        return out
+
+    def lanes_of(self, path: int) -> IntArray:
+        """Lane indices of path ``path``, in driving order."""
+        return self.lane_index[self.lane_offsets[path] : self.lane_offsets[path + 1]]
+
+    def lane_ids_of(self, path: int, graph: LaneGraph) -> list[str]:
+        """Lane ids of path ``path``, in driving order."""
+        return [graph.lane_ids[int(i)] for i in self.lanes_of(path)]
+
+
+@dataclasses.dataclass
+class GoalStats:
+    """Counters over one or more :func:`propose_goals` calls (mutable, additive)."""
+
+    actors: int = 0
+    paths: int = 0
+    zero_goal_actors: int = 0
+    truncated_actors: int = 0
+    cycle_stops: int = 0
+    duplicates_removed: int = 0
+    short_paths_dropped: int = 0
+
+    def add(self, other: GoalStats) -> None:
+        """Accumulate ``other`` into this."""
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+
+
+def _enumerate_sequences(
+    graph: LaneGraph, start: int, start_along_m: float, need_m: float, limit: int, stats: GoalStats
+) -> list[list[int]]:
+    """Depth-first root-to-leaf lane sequences from ``start`` covering ``need_m`` metres."""
+    out: list[list[int]] = []
+    length = graph.length_m
+    stack: list[tuple[list[int], float]] = [([start], float(length[start]) - start_along_m)]
+    while stack and len(out) < limit:
+        seq, covered = stack.pop()
+        if covered >= need_m:
+            out.append(seq)
+            continue
+        last = seq[-1]
+        succ = graph.successor_index[graph.successor_offsets[last] : graph.successor_offsets[last + 1]]
+        if len(succ) == 0:
+            out.append(seq)
+            continue
+        on_path = set(seq)
+        nxt = [int(s) for s in succ if int(s) not in on_path]
+        if len(nxt) < len(succ):
+            stats.cycle_stops += 1
+        if not nxt:
+            out.append(seq)
+            continue
+        for s in reversed(nxt):  # reversed so that the first successor is explored first
+            stack.append((seq + [s], covered + float(length[s])))
+    return out
+
+
+def _sample(
+    graph: LaneGraph, seqs: list[list[int]], start_along: Array, num_points: int, spacing_m: float
+) -> tuple[Array, NDArray[np.bool_], Array, Array]:
+    """Sample every sequence at along-track j * spacing; returns points, valid, length, lane starts (padded)."""
+    n_paths = len(seqs)
+    k_max = max(len(s) for s in seqs)
+    seq_pad = np.zeros((n_paths, k_max), dtype=np.int64)
+    lane_len = np.zeros((n_paths, k_max))
+    for p, s in enumerate(seqs):
+        seq_pad[p, : len(s)] = s
+        lane_len[p, : len(s)] = graph.length_m[s]
+    n_lanes = np.array([len(s) for s in seqs])
+    used = np.arange(k_max)[None, :] < n_lanes[:, None]
+    # lane_start[p, k]: along-track on path p where its k-th lane begins
+    lane_start = np.concatenate([np.zeros((n_paths, 1)), np.cumsum(lane_len, axis=1)[:, :-1]], axis=1)
+    lane_start -= start_along[:, None]
+    total = np.where(used, lane_start + lane_len, -np.inf).max(axis=1)  # (P,)
+    s = spacing_m * np.arange(num_points, dtype=np.float64)  # (L,)
+    starts_cmp = np.where(used, lane_start, np.inf)
+    k = (starts_cmp[:, None, :] <= s[None, :, None]).sum(axis=-1) - 1  # (P, L)
+    k = np.clip(k, 0, n_lanes[:, None] - 1)
+    lane = np.take_along_axis(seq_pad, k, axis=1)
+    local = s[None, :] - np.take_along_axis(lane_start, k, axis=1)
+    lane_length = graph.length_m[lane]
+    overshoot = np.maximum(local - lane_length, 0.0)
+    local = np.clip(local, 0.0, lane_length)
+    flat = graph.lane_base_m[lane] + local
+    pts = np.stack(
+        [np.interp(flat, graph.flat_arc_m, graph.points[:, 0]), np.interp(flat, graph.flat_arc_m, graph.points[:, 1])],
+        axis=-1,
+    )
+    if (overshoot > 0).any():
+        last = graph.offsets[lane + 1] - 1
+        d = graph.points[last] - graph.points[last - 1]
+        d /= np.hypot(d[..., 0], d[..., 1])[..., None]
+        pts = pts + overshoot[..., None] * d
+    valid = s[None, :] <= total[:, None] + 1e-9
+    return pts, valid, total, lane_start
+
+
+def propose_goals(
+    graph: LaneGraph, centroids: ArrayLike, yaws: ArrayLike, config: GoalConfig | None = None
+) -> tuple[GoalPaths, GoalStats]:
+    """Goal paths for A actors.
+
+    Args:
+        graph: the lane graph.
+        centroids: (A, 2) box centroids, world frame.
+        yaws: (A,) headings (used only by the optional heading filter).
+        config: goal parameters; defaults to the paper's.
+
+    Returns:
+        ``(paths, stats)``.
+    """
+    cfg = config or GoalConfig()
+    xy = np.asarray(centroids, dtype=np.float64).reshape(-1, 2)
+    yaw = np.asarray(yaws, dtype=np.float64).reshape(-1)
+    if len(yaw) != len(xy):
+        raise ValueError(f"propose_goals: {len(xy)} centroids but {len(yaw)} yaws")
+    if not (np.isfinite(xy).all() and np.isfinite(yaw).all()):
+        raise ValueError("propose_goals: centroids and yaws must be finite")
+    n_points = cfg.num_points
+    need = (n_points - 1) * cfg.point_spacing_m
+    allowed = np.isin(graph.lane_type, [t.value for t in cfg.lane_types])
+    limit = _ENUMERATION_FACTOR * cfg.max_paths
+    stats = GoalStats(actors=len(xy))
+    per_actor_seqs: list[list[list[int]]] = []
+    per_actor_start: list[list[float]] = []
+    for a in range(len(xy)):
+        near = graph.lanes_within(xy[a, 0], xy[a, 1], cfg.search_radius_m)
+        seqs: list[list[int]] = []
+        starts: list[float] = []
+        for lane, along in zip(near.index.tolist(), near.along_m.tolist(), strict=True):
+            if not allowed[lane]:
+                continue
+            if cfg.heading_filter_rad is not None:
+                diff = abs(float(wrap_angle(graph.heading_at(lane, along) - yaw[a])))
+                if diff > cfg.heading_filter_rad:
+                    continue
+            found = _enumerate_sequences(graph, lane, along, need, limit - len(seqs), stats)
+            seqs.extend(found)
+            starts.extend([along] * len(found))
+            if len(seqs) >= limit:
+                break
+        per_actor_seqs.append(seqs)
+        per_actor_start.append(starts)
+    all_seqs = [s for seqs in per_actor_seqs for s in seqs]
+    owner = np.repeat(np.arange(len(xy), dtype=np.int64), [len(s) for s in per_actor_seqs])
+    if all_seqs:
+        start_along = np.array([v for st in per_actor_start for v in st])
+        pts, valid, total, lane_start = _sample(graph, all_seqs, start_along, n_points, cfg.point_spacing_m)
+    else:
+        pts = np.zeros((0, n_points, 2))
+        valid = np.zeros((0, n_points), dtype=bool)
+        total = np.zeros(0)
+        lane_start = np.zeros((0, 1))
+    # drop paths with < 2 valid samples, put each actor's paths in canonical order, drop duplicates, cap
+    n_valid = valid.sum(axis=1)
+    good = n_valid >= 2
+    stats.short_paths_dropped += int((~good).sum())
+    order = _canonical_order(pts, n_valid, owner)
+    order = order[good[order]]
+    keep: list[int] = []
+    counts = np.zeros(len(xy), dtype=np.int64)
+    capped = np.zeros(len(xy), dtype=bool)
+    seen: set[bytes] = set()
+    prev_owner = -1
+    for r in order.tolist():
+        a = int(owner[r])
+        if a != prev_owner:
+            seen.clear()
+            prev_owner = a
+        key = pts[r, : n_valid[r]].tobytes()
+        if key in seen:
+            stats.duplicates_removed += 1
+            continue
+        seen.add(key)
+        if counts[a] >= cfg.max_paths:
+            capped[a] = True
+            continue
+        counts[a] += 1
+        keep.append(r)
+    enumerated = np.bincount(owner, minlength=len(xy))
+    stats.truncated_actors += int(((enumerated >= limit) | capped).sum())
+    stats.paths = len(keep)
+    stats.zero_goal_actors = int((counts == 0).sum())
+    keep_idx = np.array(keep, dtype=np.int64)
+    lane_lists = [all_seqs[r] for r in keep]
+    lane_counts = np.array([len(s) for s in lane_lists], dtype=np.int64)
+    lane_offsets = np.concatenate([[0], np.cumsum(lane_counts)]).astype(np.int64)
+    lane_index = np.array([v for s in lane_lists for v in s], dtype=np.int64)
+    lane_start_flat = (
+        np.concatenate([lane_start[r, : len(all_seqs[r])] for r in keep]) if keep else np.zeros(0)
+    )
+    paths = GoalPaths(
+        points=pts[keep_idx] if len(keep_idx) else np.zeros((0, n_points, 2)),
+        valid=valid[keep_idx] if len(keep_idx) else np.zeros((0, n_points), dtype=bool),
+        length_m=total[keep_idx] if len(keep_idx) else np.zeros(0),
+        actor=np.repeat(np.arange(len(xy), dtype=np.int64), counts),
+        path_offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+        lane_offsets=lane_offsets,
+        lane_index=lane_index,
+        lane_start_m=lane_start_flat,
+        spacing_m=cfg.point_spacing_m,
+    )
+    return paths, stats
+
+
+def _canonical_order(pts: Array, n_valid: IntArray, owner: IntArray) -> IntArray:
+    """Row order: by actor, then by geometry alone (last valid point, middle point, second point; y before x)."""
+    if len(owner) == 0:
+        return np.zeros(0, dtype=np.int64)
+    rows = np.arange(len(owner))
+    last = np.maximum(n_valid - 1, 0)
+    end = pts[rows, last]
+    mid = pts[rows, last // 2]
+    second = pts[:, 1]
+    keys = np.round(np.stack([second[:, 0], second[:, 1], mid[:, 0], mid[:, 1], end[:, 0], end[:, 1]]), 6)
+    out: IntArray = np.lexsort(tuple(keys) + (owner,))
+    return out
