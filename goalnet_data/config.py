@@ -55,7 +55,7 @@ class GoalConfig:
     @property
     def num_points(self) -> int:
         """Points per goal path: d / spacing (80). Point j lies at along-track j * spacing."""
-        return int(round(self.path_length_m / self.point_spacing_m))
+        return round(self.path_length_m / self.point_spacing_m)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,7 +108,7 @@ class TimingConfig:
     @property
     def history_steps(self) -> int:
         """Past points excluding the current one (2 s at 2 Hz = 4)."""
-        return int(round(self.history_s / self.history_step_s))
+        return round(self.history_s / self.history_step_s)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -167,7 +167,8 @@ class FeatureConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (Enums by name)."""
-        return _jsonable(dataclasses.asdict(self))
+        out: dict[str, Any] = _jsonable(dataclasses.asdict(self))
+        return out
 
     def canonical_json(self) -> str:
         """Canonical JSON (sorted keys, no spaces): the input of config hashes."""

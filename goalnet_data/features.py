@@ -136,7 +136,9 @@ def compute_frame_features(
     timing = cfg.timing
     hist_xy, hist_ok = history_window(tracks, targets, frame, timing)
     fut_xy, fut_ok = future_window(tracks, targets, frame, timing)
-    rollout = kinematic_rollout(states.xy, states.velocity, states.acceleration, timing.rollout_steps, timing.future_step_s)
+    rollout = kinematic_rollout(
+        states.xy, states.velocity, states.acceleration, timing.rollout_steps, timing.future_step_s
+    )
     goals, stats = propose_goals(scene.lanes, states.xy, states.yaw, cfg.goals)
     n_paths = goals.num_paths
     r, f = timing.rollout_steps, timing.future_steps

@@ -144,26 +144,31 @@ def _sample(
     lane_start = np.concatenate([np.zeros((n_paths, 1)), np.cumsum(lane_len, axis=1)[:, :-1]], axis=1)
     lane_start -= start_along[:, None]
     total = np.where(used, lane_start + lane_len, -np.inf).max(axis=1)  # (P,)
-    s = spacing_m * np.arange(num_points, dtype=np.float64)  # (L,)
+    along = spacing_m * np.arange(num_points, dtype=np.float64)  # (L,)
     starts_cmp = np.where(used, lane_start, np.inf)
-    k = (starts_cmp[:, None, :] <= s[None, :, None]).sum(axis=-1) - 1  # (P, L)
+    k = (starts_cmp[:, None, :] <= along[None, :, None]).sum(axis=-1) - 1  # (P, L)
     k = np.clip(k, 0, n_lanes[:, None] - 1)
     lane = np.take_along_axis(seq_pad, k, axis=1)
-    local = s[None, :] - np.take_along_axis(lane_start, k, axis=1)
+    local = along[None, :] - np.take_along_axis(lane_start, k, axis=1)
     lane_length = graph.length_m[lane]
     overshoot = np.maximum(local - lane_length, 0.0)
     local = np.clip(local, 0.0, lane_length)
-    flat = graph.lane_base_m[lane] + local
-    pts = np.stack(
-        [np.interp(flat, graph.flat_arc_m, graph.points[:, 0]), np.interp(flat, graph.flat_arc_m, graph.points[:, 1])],
-        axis=-1,
-    )
+    # segment lookup on the flat arc coordinate, interpolation in the lane's own arc length: the result
+    # depends only on the lane's points, never on where the lane sits in the graph (order-invariant, exact)
+    first, last = graph.offsets[lane], graph.offsets[lane + 1] - 1
+    seg = np.searchsorted(graph.flat_arc_m, graph.lane_base_m[lane] + local, side="right") - 1
+    seg = np.clip(seg, first, last - 1)
+    for _ in range(2):  # exact rule on local arc length: the last segment with cum_m[seg] <= local
+        seg = np.where((seg + 1 < last) & (graph.cum_m[np.minimum(seg + 1, last)] <= local), seg + 1, seg)
+        seg = np.where((seg > first) & (graph.cum_m[seg] > local), seg - 1, seg)
+    c0, c1 = graph.cum_m[seg], graph.cum_m[seg + 1]
+    frac = np.clip((local - c0) / (c1 - c0), 0.0, 1.0)[..., None]
+    pts = graph.points[seg] + frac * (graph.points[seg + 1] - graph.points[seg])
     if (overshoot > 0).any():
-        last = graph.offsets[lane + 1] - 1
         d = graph.points[last] - graph.points[last - 1]
         d /= np.hypot(d[..., 0], d[..., 1])[..., None]
         pts = pts + overshoot[..., None] * d
-    valid = s[None, :] <= total[:, None] + 1e-9
+    valid = along[None, :] <= total[:, None] + 1e-9
     return pts, valid, total, lane_start
 
 
@@ -199,7 +204,7 @@ def propose_goals(
         near = graph.lanes_within(xy[a, 0], xy[a, 1], cfg.search_radius_m)
         seqs: list[list[int]] = []
         starts: list[float] = []
-        for lane, along in zip(near.index.tolist(), near.along_m.tolist(), strict=True):
+        for lane, along in zip(near.indices.tolist(), near.along_m.tolist(), strict=True):
             if not allowed[lane]:
                 continue
             if cfg.heading_filter_rad is not None:
@@ -258,9 +263,7 @@ def propose_goals(
     lane_counts = np.array([len(s) for s in lane_lists], dtype=np.int64)
     lane_offsets = np.concatenate([[0], np.cumsum(lane_counts)]).astype(np.int64)
     lane_index = np.array([v for s in lane_lists for v in s], dtype=np.int64)
-    lane_start_flat = (
-        np.concatenate([lane_start[r, : len(all_seqs[r])] for r in keep]) if keep else np.zeros(0)
-    )
+    lane_start_flat = np.concatenate([lane_start[r, : len(all_seqs[r])] for r in keep]) if keep else np.zeros(0)
     paths = GoalPaths(
         points=pts[keep_idx] if len(keep_idx) else np.zeros((0, n_points, 2)),
         valid=valid[keep_idx] if len(keep_idx) else np.zeros((0, n_points), dtype=bool),

@@ -76,7 +76,7 @@ def auto_label(
     actor = np.repeat(np.arange(n_actors), counts)
     path_valid = fv[actor]  # (P, T)
     c_max = np.where(path_valid, c, -np.inf).max(axis=1) if c.shape[1] else np.full(len(actor), -np.inf)
-    label_valid = fv.any(axis=1)
+    label_valid = np.asarray(fv.any(axis=1), dtype=bool)
     c_max = np.where(label_valid[actor], c_max, np.inf)
     best = np.full(n_actors, np.inf)
     np.minimum.at(best, actor, c_max)

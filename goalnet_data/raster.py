@@ -101,9 +101,7 @@ class SceneControls:
         for i, s in enumerate(signs):
             polys[i] = s.polygon[0]
             polys[i, : len(s.polygon)] = s.polygon
-        bbox = (
-            np.concatenate([polys.min(axis=1), polys.max(axis=1)], axis=1) if signs else np.zeros((0, 4))
-        )
+        bbox = np.concatenate([polys.min(axis=1), polys.max(axis=1)], axis=1) if signs else np.zeros((0, 4))
         per_lane: list[list[int]] = [[] for _ in range(len(lanes))]
         free: list[int] = []
         for g, light in enumerate(lights):
@@ -175,7 +173,9 @@ def _paint(
     jj = j0[:, None] + np.arange(span)[None, :]  # (M, span)
     kk = np.arange(n_c)[None, :]  # (1, nC)
     ok = (jj <= j1[:, None])[:, :, None] & ((kk >= k0[:, None]) & (kk <= k1[:, None]))[:, None, :]
-    flat = ((path[:, None, None] * raster.shape[1] + channel[:, None, None]) * n_a + jj[:, :, None]) * n_c + kk[:, None, :]
+    flat = ((path[:, None, None] * raster.shape[1] + channel[:, None, None]) * n_a + jj[:, :, None]) * n_c + kk[
+        :, None, :
+    ]
     vals = np.broadcast_to(value[:, None, None], ok.shape)
     np.maximum.at(raster.reshape(-1), flat[ok], vals[ok].astype(np.float32))
 
@@ -295,8 +295,17 @@ def path_rasters(
             light_idx = controls.lane_light_index[first + local]
             at = paths.lane_start_m[e_rep]
             half = 0.5 * n_c * cs
-            _paint(raster, cfg, light_channels(light_idx), lane_path[e_rep], at, at, np.full(len(at), -half),
-                   np.full(len(at), half - 1e-9), np.ones(len(at)))
+            _paint(
+                raster,
+                cfg,
+                light_channels(light_idx),
+                lane_path[e_rep],
+                at,
+                at,
+                np.full(len(at), -half),
+                np.full(len(at), half - 1e-9),
+                np.ones(len(at)),
+            )
         if len(controls.free_lights):
             pos = np.stack([controls.lights[g].position for g in controls.free_lights])  # (G', 2)
             proj = path_from_world(np.broadcast_to(pos, (n_paths,) + pos.shape), pts, valid, extend_ends=True)
@@ -304,6 +313,15 @@ def path_rasters(
             p_idx, g_idx = np.nonzero(near)
             at = proj.along_m[p_idx, g_idx]
             half = 0.5 * n_c * cs
-            _paint(raster, cfg, light_channels(controls.free_lights[g_idx]), p_idx.astype(np.int64), at, at,
-                   np.full(len(at), -half), np.full(len(at), half - 1e-9), np.ones(len(at)))
+            _paint(
+                raster,
+                cfg,
+                light_channels(controls.free_lights[g_idx]),
+                p_idx.astype(np.int64),
+                at,
+                at,
+                np.full(len(at), -half),
+                np.full(len(at), half - 1e-9),
+                np.ones(len(at)),
+            )
     return raster

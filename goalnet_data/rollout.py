@@ -25,7 +25,9 @@ def kinematic_rollout(xy: ArrayLike, velocity: ArrayLike, acceleration: ArrayLik
     v0 = np.asarray(velocity, dtype=np.float64)
     a0 = np.asarray(acceleration, dtype=np.float64)
     if s0.shape != v0.shape or s0.shape != a0.shape or s0.ndim != 2 or s0.shape[1] != 2:
-        raise ValueError(f"kinematic_rollout: xy, velocity, acceleration must be (A, 2), got {s0.shape}, {v0.shape}, {a0.shape}")
+        raise ValueError(
+            f"kinematic_rollout: xy, velocity, acceleration must be (A, 2), got {s0.shape}, {v0.shape}, {a0.shape}"
+        )
     if steps < 1 or not step_s > 0:
         raise ValueError(f"kinematic_rollout: steps >= 1 and step_s > 0 required, got {steps}, {step_s}")
     t = step_s * np.arange(1, steps + 1, dtype=np.float64)[None, :, None]  # (1, R, 1)

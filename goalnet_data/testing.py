@@ -132,7 +132,12 @@ def grid_city(
                 # a 1 m deep stop line across the approach lanes, just before the box
                 base = center(i, j) - u * half
                 poly = np.array(
-                    [base - u * 1.0, base - u * 1.0 + right * n_lanes * LANE_WIDTH_M, base + right * n_lanes * LANE_WIDTH_M, base]
+                    [
+                        base - u * 1.0,
+                        base - u * 1.0 + right * n_lanes * LANE_WIDTH_M,
+                        base + right * n_lanes * LANE_WIDTH_M,
+                        base,
+                    ]
                 )
                 kind = StopLineType.TRAFFIC_LIGHT if has_light else StopLineType.STOP_SIGN
                 stop_lines.append(StopLine(f"stop_{i}_{j}_{d}", poly, kind))

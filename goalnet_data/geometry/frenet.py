@@ -33,6 +33,10 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 
+_TIE_REL = 1e-14
+"""Squared distances within this (relative, plus the same in m^2) of the minimum count as ties."""
+
+
 class PathCoordinates(NamedTuple):
     """Path-frame coordinates of T points against a path, leading shape (...).
 
@@ -140,11 +144,15 @@ def path_from_world(
         t = np.clip(qsv / len2[..., None, :], lower, upper[..., None, :])
     else:
         t = np.clip(qsv / len2[..., None, :], 0.0, 1.0)  # (..., T, S)
-    qs = q @ np.swapaxes(s0, -1, -2)  # (..., T, S)
-    dq = np.einsum("...ti,...ti->...t", q, q)[..., None] - 2.0 * qs + np.einsum("...si,...si->...s", s0, s0)[..., None, :]
-    dist2 = dq - 2.0 * t * qsv + t * t * len2[..., None, :]
+    # exact squared distance to the closest point of every segment (component-wise, no cancellation)
+    dx = q[..., :, None, 0] - (s0[..., None, :, 0] + t * v[..., None, :, 0])  # (..., T, S)
+    dy = q[..., :, None, 1] - (s0[..., None, :, 1] + t * v[..., None, :, 1])
+    dist2 = dx * dx + dy * dy
     dist2 = np.where(prep.seg_valid[..., None, :], dist2, np.inf)
-    k = np.argmin(dist2, axis=-1)  # (..., T), first minimum: ties to the earlier segment
+    # first segment within rounding of the minimum: ties (a point equidistant from two parts of the path,
+    # or a closest point on a shared vertex) go to the earlier segment
+    best = dist2.min(axis=-1, keepdims=True)
+    k = np.argmax(dist2 <= best + _TIE_REL * (1.0 + best), axis=-1)  # (..., T)
     tk = np.take_along_axis(t, k[..., None], axis=-1)[..., 0]
     s0k = np.take_along_axis(s0, k[..., None], axis=-2)
     vk = np.take_along_axis(v, k[..., None], axis=-2)

@@ -120,11 +120,12 @@ class LaneGraph:
         self.points: Array = (
             np.concatenate([np.asarray(c, dtype=np.float64) for c in centerlines]) if n else np.zeros((0, 2))
         )
-        step = np.hypot(*np.diff(self.points, axis=0).T) if n else np.zeros(0)
-        step = np.concatenate([[0.0], step])
-        step[self.offsets[:-1]] = 0.0  # arc length restarts at each lane
-        cum = np.cumsum(step)
-        self.cum_m: Array = cum - np.repeat(cum[self.offsets[:-1]], counts) if n else cum
+        # arc length restarts at each lane, computed per lane so that it depends on the lane alone
+        self.cum_m: Array = (
+            np.concatenate([np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(c, axis=0).T))]) for c in centerlines])
+            if n
+            else np.zeros(0)
+        )
         self.length_m: Array = self.cum_m[self.offsets[1:] - 1] if n else np.zeros(0)
         # flat_arc_m: one increasing coordinate over all lanes (lane i starts at lane_base_m[i]; lanes are
         # 1 m apart), so one np.interp samples any lane at any arc length: interp(base + s, flat_arc_m, x).

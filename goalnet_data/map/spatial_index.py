@@ -22,12 +22,12 @@ class NearbyPolylines(NamedTuple):
     """Polylines within a radius of a query point, sorted by polyline index.
 
     Attributes:
-        index: (K,) int64 polyline indices.
+        indices: (K,) int64 polyline indices.
         distance_m: (K,) distance from the point to the polyline.
         along_m: (K,) arc length of the closest point along the polyline (first closest segment on ties).
     """
 
-    index: IntArray
+    indices: IntArray
     distance_m: Array
     along_m: Array
 
@@ -79,7 +79,8 @@ class SegmentGrid:
         cell_end = np.append(cell_start[1:], len(keys))
         segs = self._cell_segments
         self._cells: dict[int, IntArray] = {
-            int(k): segs[a:b] for k, a, b in zip(cell_keys.tolist(), cell_start.tolist(), cell_end.tolist(), strict=True)
+            int(k): segs[a:b]
+            for k, a, b in zip(cell_keys.tolist(), cell_start.tolist(), cell_end.tolist(), strict=True)
         }
 
     @staticmethod

@@ -1,0 +1,182 @@
+"""The path projection operator (paper Eqs. 1-2), its inverse, and a slow reference loop as oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from goalnet_data.geometry import path_from_world, world_from_path
+
+
+def slow_project(point: np.ndarray, path: np.ndarray) -> tuple[float, float, int]:
+    """Obvious reference: loop over segments; the first segment whose squared distance is within rounding
+    (1e-14 relative) of the minimum wins, so ties go to the earlier segment."""
+    rows = []
+    s_start = 0.0
+    for i in range(len(path) - 1):
+        a, b = path[i], path[i + 1]
+        v = b - a
+        seg_len = math.hypot(v[0], v[1])
+        t = ((point[0] - a[0]) * v[0] + (point[1] - a[1]) * v[1]) / (seg_len * seg_len)
+        t = min(max(t, 0.0), 1.0)
+        cx, cy = a[0] + t * v[0], a[1] + t * v[1]
+        d2 = (point[0] - cx) ** 2 + (point[1] - cy) ** 2
+        cross = (v[0] * (point[1] - cy) - v[1] * (point[0] - cx)) / seg_len
+        rows.append((d2, s_start + t * seg_len, cross, i))
+        s_start += seg_len
+    best = min(r[0] for r in rows)
+    d2, along, cross, i = next(r for r in rows if r[0] <= best + 1e-14 * (1.0 + best))
+    return along, cross, i
+
+
+@st.composite
+def smooth_paths(draw: st.DrawFn, min_points: int = 3, max_points: int = 30) -> np.ndarray:
+    """Paths with 0.5-3 m segments turning at most 25 degrees per vertex (road-like)."""
+    n = draw(st.integers(min_points, max_points))
+    steps = draw(st.lists(st.floats(0.5, 3.0), min_size=n - 1, max_size=n - 1))
+    turns = draw(st.lists(st.floats(-0.44, 0.44), min_size=n - 1, max_size=n - 1))
+    heading = draw(st.floats(-math.pi, math.pi))
+    x0 = draw(st.floats(-500, 500))
+    y0 = draw(st.floats(-500, 500))
+    pts = [(x0, y0)]
+    for step, turn in zip(steps, turns, strict=True):
+        heading += turn
+        pts.append((pts[-1][0] + step * math.cos(heading), pts[-1][1] + step * math.sin(heading)))
+    return np.array(pts)
+
+
+@st.composite
+def random_polylines(draw: st.DrawFn) -> np.ndarray:
+    n = draw(st.integers(2, 12))
+    coords = draw(st.lists(st.floats(-50, 50), min_size=2 * n, max_size=2 * n))
+    p = np.array(coords).reshape(n, 2)
+    assume((np.hypot(*np.diff(p, axis=0).T) > 1e-3).all())
+    return p
+
+
+@settings(max_examples=200, deadline=None)
+@given(random_polylines(), st.lists(st.tuples(st.floats(-80, 80), st.floats(-80, 80)), min_size=1, max_size=8))
+def test_fast_projection_equals_slow_reference(path: np.ndarray, points: list[tuple[float, float]]) -> None:
+    q = np.array(points)
+    fast = path_from_world(q, path)
+    for t, point in enumerate(q):
+        along, cross, seg = slow_project(point, path)
+        assert fast.along_m[t] == pytest.approx(along, abs=1e-6)
+        # at an exact tie between segments the cross-track may legitimately differ; compare distances then
+        if fast.segment[t] == seg:
+            assert fast.cross_m[t] == pytest.approx(cross, abs=1e-6)
+        else:
+            assert abs(fast.cross_m[t]) <= abs(cross) + 1e-6 or abs(cross) <= abs(fast.cross_m[t]) + 1e-6
+
+
+@settings(max_examples=200, deadline=None)
+@given(smooth_paths(), st.floats(0.05, 0.95), st.floats(-0.3, 0.3))
+def test_path_world_path_round_trip_interior(path: np.ndarray, frac: float, cross: float) -> None:
+    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    along = frac * length
+    world = world_from_path(np.array([along]), np.array([cross]), path)
+    back = path_from_world(world, path)
+    # interior: the closest point must be unique; check with the slow oracle that no other segment ties
+    _, ref_cross, _ = slow_project(world[0], path)
+    assume(abs(abs(ref_cross) - abs(cross)) < 1e-9)
+    assert back.along_m[0] == pytest.approx(along, abs=1e-6)
+    assert back.cross_m[0] == pytest.approx(cross, abs=1e-6)
+    assert np.allclose(world_from_path(back.along_m, back.cross_m, path), world, atol=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(smooth_paths(), st.integers(0, 2**32 - 1))
+def test_along_track_is_monotone_along_the_path(path: np.ndarray, seed: int) -> None:
+    # points moving forward along the path (jittered spacing, past both ends too) never go back in along-track
+    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    rng = np.random.default_rng(seed)
+    along = np.sort(rng.uniform(-5.0, length + 5.0, 300))
+    world = world_from_path(along, np.zeros_like(along), path)
+    back = path_from_world(world, path)
+    assert (np.diff(back.along_m) >= -1e-9).all()
+    inside = (along >= 0) & (along <= length)
+    np.testing.assert_allclose(back.along_m[inside], along[inside], atol=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(smooth_paths(), st.floats(0.1, 0.9), st.floats(0.05, 0.3), st.booleans())
+def test_cross_track_flips_sign_on_reversed_path(path: np.ndarray, frac: float, mag: float, left: bool) -> None:
+    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    cross = mag if left else -mag
+    world = world_from_path(np.array([frac * length]), np.array([cross]), path)
+    assume(abs(abs(slow_project(world[0], path)[1]) - mag) < 1e-9)
+    fwd = path_from_world(world, path)
+    # at a vertex the closest point is shared by two segments and c depends on which one (paper's operator)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    assume(np.abs(cum - fwd.along_m[0]).min() > 1e-6)
+    rev = path_from_world(world, path[::-1])
+    assert rev.cross_m[0] == pytest.approx(-fwd.cross_m[0], abs=1e-9)
+    assert rev.along_m[0] == pytest.approx(length - fwd.along_m[0], abs=1e-6)
+
+
+def test_equation_values_on_a_straight_path() -> None:
+    path = np.stack([np.arange(5.0), np.zeros(5)], axis=-1)  # 1 m spacing, delta = 1
+    pts = np.array([[2.25, 1.5], [2.25, -0.5], [0.0, 0.0], [-3.0, 2.0], [7.0, -1.0], [3.0, 0.3]])
+    r = path_from_world(pts, path)
+    np.testing.assert_allclose(r.along_m, [2.25, 2.25, 0.0, 0.0, 4.0, 3.0])
+    np.testing.assert_allclose(r.cross_m, [1.5, -0.5, 0.0, 2.0, -1.0, 0.3])
+    # i^t: preceding point; at the path end it is the last segment (the paper's L-1, 0-based L-2);
+    # a closest point on an interior vertex belongs to the earlier segment
+    assert r.segment.tolist() == [2, 2, 0, 0, 3, 2]
+
+
+def test_extend_ends_inverts_everywhere() -> None:
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]])
+    pts = np.array([[-2.0, 0.5], [4.0, 3.5], [1.0, 0.2]])
+    r = path_from_world(pts, path, extend_ends=True)
+    assert r.along_m[0] == pytest.approx(-2.0)
+    assert r.along_m[1] > 1.0 + math.sqrt(2.0)
+    np.testing.assert_allclose(world_from_path(r.along_m, r.cross_m, path), pts, atol=1e-12)
+
+
+def test_batched_and_padded_equals_single() -> None:
+    rng = np.random.default_rng(0)
+    paths = np.cumsum(rng.uniform(0.5, 1.5, size=(4, 10, 2)), axis=1)
+    valid = np.ones((4, 10), dtype=bool)
+    valid[1, 6:] = False
+    valid[3, 2:] = False
+    pts = rng.uniform(0, 10, size=(4, 7, 2))
+    batched = path_from_world(pts, paths, valid)
+    for b in range(4):
+        single = path_from_world(pts[b], paths[b, valid[b]])
+        np.testing.assert_allclose(batched.along_m[b], single.along_m, atol=1e-9)
+        np.testing.assert_allclose(batched.cross_m[b], single.cross_m, atol=1e-9)
+        np.testing.assert_array_equal(batched.segment[b], single.segment)
+        back = world_from_path(batched.along_m[b], batched.cross_m[b], paths[b], valid[b])
+        np.testing.assert_allclose(back, world_from_path(single.along_m, single.cross_m, paths[b, valid[b]]), atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("path", "valid", "message"),
+    [
+        (np.array([[0.0, 0.0]]), None, "at least 2 points"),
+        (np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]]), None, "zero-length segment"),
+        (np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]]), None, "zero-length segment"),
+        (np.array([[0.0, 0.0], [np.nan, 0.0]]), None, "non-finite"),
+        (np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), np.array([True, False, False]), "2 valid points"),
+        (np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), np.array([True, False, True]), "prefix"),
+        (np.zeros((3, 3)), None, "shape"),
+    ],
+)
+def test_degenerate_paths_raise(path: np.ndarray, valid: np.ndarray | None, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        path_from_world(np.array([[0.5, 0.5]]), path, valid)
+    with pytest.raises(ValueError, match=message):
+        world_from_path(np.array([0.5]), np.array([0.0]), path, valid)
+
+
+def test_non_finite_points_raise() -> None:
+    path = np.array([[0.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match="non-finite"):
+        path_from_world(np.array([[np.inf, 0.0]]), path)
+    with pytest.raises(ValueError, match="non-finite"):
+        world_from_path(np.array([np.nan]), np.array([0.0]), path)

@@ -1,0 +1,85 @@
+"""compute_frame_features end to end on a toy grid city."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from goalnet_data.config import FeatureConfig
+from goalnet_data.features import compute_frame_features
+from goalnet_data.geometry import path_from_world, world_from_path
+from goalnet_data.raster import RasterChannel
+from goalnet_data.testing import toy_scene
+
+
+@pytest.fixture(scope="module")
+def features():  # type: ignore[no-untyped-def]
+    scene = toy_scene(3, 3, num_agents=30, num_frames=30, seed=3)
+    return scene, compute_frame_features(scene, 6, np.arange(30))
+
+
+def test_shapes_and_offsets(features) -> None:  # type: ignore[no-untyped-def]
+    _, f = features
+    p = f.goals.num_paths
+    assert p > 30
+    assert f.rasters.shape == (p, 8, 80, 4)
+    assert f.rollout_ac.shape == (p, 12, 2) and f.future_ac.shape == (p, 12, 2)
+    assert f.future_xy.shape == (30, 12, 2) and f.history_xy.shape == (30, 5, 2)
+    assert f.labels.target_probs.shape == (p + 30,)
+    assert np.isfinite(f.rasters).all() and np.isfinite(f.future_ac).all()
+    sums = np.add.reduceat(f.labels.target_probs, f.labels.target_offsets[:-1])
+    np.testing.assert_allclose(sums, 1.0)
+
+
+def test_path_frame_features_are_projections(features) -> None:  # type: ignore[no-untyped-def]
+    _, f = features
+    g = f.goals
+    fut = path_from_world(f.future_xy[g.actor], g.points, g.valid)
+    np.testing.assert_allclose(f.future_ac[..., 0], fut.along_m)
+    np.testing.assert_allclose(f.future_ac[..., 1], fut.cross_m)
+    roll = path_from_world(f.rollout_xy[g.actor], g.points, g.valid)
+    np.testing.assert_allclose(f.rollout_ac[..., 1], roll.cross_m)
+    # followed paths: the path frame maps the future back to the world (inside the path)
+    inside = (f.future_ac[..., 0] > 0.5) & (f.future_ac[..., 0] < g.length_m[:, None] - 1.0)
+    back = world_from_path(f.future_ac[..., 0], f.future_ac[..., 1], g.points, g.valid)
+    sel = inside & f.labels.followed[:, None]
+    assert sel.sum() > 100
+    err = np.hypot(*(back[sel] - f.future_xy[g.actor][sel]).T)
+    # exact wherever the closest path point is unique; near a polyline vertex on the inner side of a turn two
+    # segments compete and the paper's operator is not invertible there
+    assert (err < 1e-6).mean() > 0.99
+    assert err.max() < 0.5
+
+
+def test_lane_following_cars_follow_a_goal(features) -> None:  # type: ignore[no-untyped-def]
+    _, f = features
+    counts = f.goals.counts()
+    has_goal = counts > 0
+    followed_any = np.add.reduceat(f.labels.followed.astype(int), f.goals.path_offsets[:-1])[has_goal] > 0
+    assert followed_any.mean() > 0.9
+
+
+def test_neighbours_appear_and_target_does_not(features) -> None:  # type: ignore[no-untyped-def]
+    _, f = features
+    occ = f.rasters[:, RasterChannel.ACTOR_OCCUPANCY]
+    assert occ.any()
+    # the actor itself sits at along 0 on its own path: with no other car there, its first cells are empty
+    xy = f.states.xy
+    for p in range(f.goals.num_paths):
+        a = f.goals.actor[p]
+        d = np.hypot(*(xy - xy[a]).T)
+        d[a] = np.inf
+        if d.min() > 10.0:
+            assert not occ[p, :3].any()
+
+
+def test_custom_config_changes_goal_count() -> None:
+    scene = toy_scene(3, 3, num_agents=10, num_frames=20, seed=1)
+    f = compute_frame_features(scene, 5, np.arange(10), FeatureConfig())
+    assert f.goal_stats.actors == 10
+    with pytest.raises(ValueError, match="not valid"):
+        bad = scene.tracks.valid.copy()
+        bad[0, 5] = False
+        from dataclasses import replace
+
+        compute_frame_features(replace(scene, tracks=replace(scene.tracks, valid=bad)), 5, [0])
