@@ -1,0 +1,222 @@
+"""Agent kinds: vehicle classes with sizes and driving styles, pedestrians on sidewalks, parked vehicles.
+
+Every kind carries its nuScenes category name; the goalnet :class:`AgentCategory` follows from it through
+:func:`goalnet_data.scene.category_from_nuscenes`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from goalnet_data.sources.synthetic.network import RoadNetwork
+
+Array = NDArray[np.float64]
+
+
+@dataclasses.dataclass(frozen=True)
+class VehicleClass:
+    """A vehicle class.
+
+    Attributes:
+        category: nuScenes category name.
+        share: sampling weight among moving vehicles.
+        length_m, width_m, height_m: size ranges (uniform).
+        speed_factor: range of the driver's speed preference.
+        accel_mps2: IDM a range.
+        max_speed_mps: top speed.
+    """
+
+    category: str
+    share: float
+    length_m: tuple[float, float]
+    width_m: tuple[float, float]
+    height_m: tuple[float, float]
+    speed_factor: tuple[float, float]
+    accel_mps2: tuple[float, float]
+    max_speed_mps: float
+
+
+VEHICLE_CLASSES: tuple[VehicleClass, ...] = (
+    VehicleClass("vehicle.car", 0.80, (4.2, 5.0), (1.75, 2.0), (1.45, 1.85), (0.85, 1.12), (1.4, 2.2), 40.0),
+    VehicleClass("vehicle.truck", 0.07, (6.0, 9.5), (2.3, 2.6), (2.6, 3.6), (0.8, 1.0), (0.9, 1.3), 30.0),
+    VehicleClass("vehicle.bus.rigid", 0.035, (10.5, 12.5), (2.5, 2.7), (3.0, 3.4), (0.8, 0.95), (0.8, 1.1), 25.0),
+    VehicleClass("vehicle.construction", 0.01, (5.5, 8.0), (2.4, 2.8), (2.8, 3.4), (0.7, 0.85), (0.8, 1.0), 20.0),
+    VehicleClass("vehicle.emergency.police", 0.005, (4.6, 5.1), (1.9, 2.0), (1.5, 1.7), (1.0, 1.2), (2.0, 2.6), 40.0),
+    VehicleClass("vehicle.motorcycle", 0.02, (2.0, 2.3), (0.7, 0.9), (1.3, 1.6), (0.9, 1.15), (2.0, 3.0), 40.0),
+    VehicleClass("vehicle.bicycle", 0.06, (1.6, 1.9), (0.5, 0.7), (1.2, 1.8), (0.3, 0.5), (0.8, 1.2), 6.5),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledVehicles:
+    """Sampled vehicles, struct-of-arrays (A,).
+
+    Attributes:
+        category: nuScenes category names.
+        length_m, width_m, height_m: sizes.
+        speed_factor, accel_mps2, max_speed_mps: driving style.
+    """
+
+    category: NDArray[np.str_]
+    length_m: Array
+    width_m: Array
+    height_m: Array
+    speed_factor: Array
+    accel_mps2: Array
+    max_speed_mps: Array
+
+
+def sample_vehicles(rng: np.random.Generator, n: int, ego: bool = False) -> SampledVehicles:
+    """``n`` vehicles drawn from :data:`VEHICLE_CLASSES` (the ego, if ``ego``, is always a car)."""
+    w = np.array([c.share for c in VEHICLE_CLASSES])
+    kinds = rng.choice(len(VEHICLE_CLASSES), size=n, p=w / w.sum())
+    if ego and n:
+        kinds[0] = 0
+    cls = [VEHICLE_CLASSES[int(k)] for k in kinds]
+
+    def draw(attr: str) -> Array:
+        lo = np.array([getattr(c, attr)[0] for c in cls])
+        hi = np.array([getattr(c, attr)[1] for c in cls])
+        out: Array = lo + (hi - lo) * rng.random(n)
+        return out
+
+    return SampledVehicles(
+        category=np.array([c.category for c in cls], dtype=np.str_),
+        length_m=draw("length_m"),
+        width_m=draw("width_m"),
+        height_m=draw("height_m"),
+        speed_factor=draw("speed_factor"),
+        accel_mps2=draw("accel_mps2"),
+        max_speed_mps=np.array([c.max_speed_mps for c in cls]),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class StaticAgents:
+    """Agents placed without the traffic simulation (A,) / (A, T).
+
+    Attributes:
+        category: nuScenes category names.
+        x, y, yaw: (A, T) poses at the keyframes.
+        length_m, width_m, height_m: (A,) sizes.
+        moving: (A, T) bool, moving at that keyframe.
+        parked: (A,) bool, a parked vehicle.
+    """
+
+    category: NDArray[np.str_]
+    x: Array
+    y: Array
+    yaw: Array
+    length_m: Array
+    width_m: Array
+    height_m: Array
+    moving: NDArray[np.bool_]
+    parked: NDArray[np.bool_]
+
+
+def _empty(n_t: int) -> StaticAgents:
+    z = np.zeros((0, n_t))
+    return StaticAgents(np.zeros(0, dtype=np.str_), z, z, z, np.zeros(0), np.zeros(0), np.zeros(0),
+                        z.astype(bool), np.zeros(0, dtype=bool))
+
+
+def _concat(parts: list[StaticAgents], n_t: int) -> StaticAgents:
+    parts = [p for p in parts if len(p.category)]
+    if not parts:
+        return _empty(n_t)
+    fields = dataclasses.fields(StaticAgents)
+    return StaticAgents(*[np.concatenate([getattr(p, f.name) for p in parts]) for f in fields])
+
+
+def parked_vehicles(
+    rng: np.random.Generator, net: RoadNetwork, center: Array, radius_m: float, occupancy: float, n_t: int
+) -> StaticAgents:
+    """Parked vehicles on the parking spots within ``radius_m`` of ``center``."""
+    spots = net.parking_spots
+    if not len(spots):
+        return _empty(n_t)
+    near = np.flatnonzero(np.hypot(*(spots[:, :2] - center).T) < radius_m)
+    take = near[rng.random(len(near)) < occupancy]
+    n = len(take)
+    if n == 0:
+        return _empty(n_t)
+    truck = rng.random(n) < 0.08
+    length = np.where(truck, rng.uniform(5.5, 7.0, n), rng.uniform(4.1, 4.9, n))
+    width = np.where(truck, rng.uniform(2.1, 2.4, n), rng.uniform(1.7, 1.95, n))
+    height = np.where(truck, rng.uniform(2.2, 2.8, n), rng.uniform(1.4, 1.8, n))
+    flip = net.parking_in_carpark[take] & (rng.random(n) < 0.5)
+    yaw = spots[take, 2] + np.where(flip, math.pi, 0.0) + rng.normal(0, 0.03, n)
+    x = spots[take, 0] + rng.normal(0, 0.15, n)
+    y = spots[take, 1] + rng.normal(0, 0.15, n)
+    rep = np.ones((1, n_t))
+    return StaticAgents(
+        category=np.where(truck, "vehicle.truck", "vehicle.car").astype(np.str_),
+        x=x[:, None] * rep,
+        y=y[:, None] * rep,
+        yaw=np.mod(yaw + math.pi, 2 * math.pi)[:, None] * rep - math.pi,
+        length_m=length,
+        width_m=width,
+        height_m=height,
+        moving=np.zeros((n, n_t), dtype=bool),
+        parked=np.ones(n, dtype=bool),
+    )
+
+
+def pedestrians(
+    rng: np.random.Generator, net: RoadNetwork, center: Array, radius_m: float, count: int, times_s: Array
+) -> StaticAgents:
+    """``count`` pedestrians walking (or standing) on sidewalks near ``center`` at ``times_s`` (T,)."""
+    n_t = len(times_s)
+    walks = [w for w in net.sidewalks if len(w) >= 2 and np.hypot(*(w - center).T).min() < radius_m]
+    if not walks or count <= 0:
+        return _empty(n_t)
+    parts = []
+    for _ in range(count):
+        w = walks[int(rng.integers(len(walks)))]
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(w, axis=0).T))])
+        near = np.flatnonzero(np.hypot(*(w - center).T) < radius_m)
+        s0 = float(cum[int(rng.choice(near))]) if len(near) else float(rng.uniform(0, cum[-1]))
+        standing = rng.random() < 0.2
+        speed = 0.0 if standing else float(rng.uniform(0.9, 1.7))
+        direction = 1.0 if rng.random() < 0.5 else -1.0
+        # pauses: a walker stops for a while with probability 0.3
+        pause_at = float(rng.uniform(0, times_s[-1])) if rng.random() < 0.3 else np.inf
+        pause_len = float(rng.uniform(2.0, 8.0))
+        t_eff = np.minimum(times_s, pause_at) + np.maximum(times_s - pause_at - pause_len, 0.0)
+        s = np.clip(s0 + direction * speed * t_eff, 0.0, cum[-1])
+        moving = np.concatenate([[False], np.abs(np.diff(s)) > 0.05])
+        moving[0] = moving[1] if n_t > 1 else False
+        x = np.interp(s, cum, w[:, 0])
+        y = np.interp(s, cum, w[:, 1])
+        k = np.clip(np.searchsorted(cum, s), 1, len(w) - 1)
+        d = w[k] - w[k - 1]
+        yaw = np.arctan2(d[:, 1], d[:, 0]) + (0.0 if direction > 0 else math.pi)
+        if standing:
+            yaw = np.full(n_t, float(rng.uniform(-math.pi, math.pi)))
+        lateral = float(rng.uniform(-1.0, 1.0))
+        x = x - lateral * np.sin(yaw)
+        y = y + lateral * np.cos(yaw)
+        child = rng.random() < 0.08
+        parts.append(
+            StaticAgents(
+                category=np.array(["human.pedestrian.child" if child else "human.pedestrian.adult"], dtype=np.str_),
+                x=x[None],
+                y=y[None],
+                yaw=(np.mod(yaw + math.pi, 2 * math.pi) - math.pi)[None],
+                length_m=np.array([rng.uniform(0.5, 0.9)]),
+                width_m=np.array([rng.uniform(0.5, 0.8)]),
+                height_m=np.array([rng.uniform(1.1, 1.4) if child else rng.uniform(1.5, 1.95)]),
+                moving=moving[None],
+                parked=np.zeros(1, dtype=bool),
+            )
+        )
+    return _concat(parts, n_t)
+
+
+def merge_static(parts: list[StaticAgents], n_t: int) -> StaticAgents:
+    """Concatenate groups of static agents."""
+    return _concat(parts, n_t)

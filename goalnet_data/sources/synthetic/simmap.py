@@ -1,0 +1,181 @@
+"""What the traffic simulation needs to know about a map, precomputed once per world.
+
+Lanes are indexed as in :attr:`RoadNetwork.lanes`. *Junction items* are the lanes a vehicle must reserve
+before entering (junction connectors and roundabout ring pieces); two items conflict when their
+centerlines come within :data:`CONFLICT_DISTANCE_M` of each other and they neither start together (a fork
+from one lane, ordered by car following) nor follow one another.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from goalnet_data.geometry.polyline import arc_lengths, polyline_curvature
+from goalnet_data.map.controls import LightState, StopLineType
+from goalnet_data.sources.synthetic.network import RoadNetwork, Turn
+
+Array = NDArray[np.float64]
+
+CONFLICT_DISTANCE_M = 2.2
+LATERAL_ACCEL_MPS2 = 2.2
+ARTERIAL_SPEED_MPS = 14.0
+LOCAL_SPEED_MPS = 10.5
+
+
+@dataclasses.dataclass(frozen=True)
+class SimMap:
+    """Per-lane arrays for the simulation.
+
+    Attributes:
+        network: the map.
+        centerlines: per lane (K, 2) centerline (the :meth:`MapLane.centerline`).
+        cum_m: per lane (K,) arc length.
+        length_m: (N,) lane lengths.
+        speed_mps: per lane (K,) speed allowed by the speed limit and the curvature.
+        successors: per lane successor indices.
+        is_item: (N,) bool, a junction item.
+        conflicts: per lane the indices of conflicting items.
+        control: per lane the stop-line type governing entry (None: uncontrolled).
+        light: (N,) int, index of the governing light, -1 for none.
+        parallel: per lane, indices of same-direction lanes of the same road (left and right neighbours).
+        opposite: per lane, index of the innermost lane of the other direction of its road, -1 for none.
+        is_straight: (N,) bool, a lane made of a single straight path.
+    """
+
+    network: RoadNetwork
+    centerlines: tuple[Array, ...]
+    cum_m: tuple[Array, ...]
+    length_m: Array
+    speed_mps: tuple[Array, ...]
+    successors: tuple[tuple[int, ...], ...]
+    is_item: NDArray[np.bool_]
+    conflicts: tuple[frozenset[int], ...]
+    control: tuple[StopLineType | None, ...]
+    light: NDArray[np.int64]
+    parallel: tuple[tuple[int, ...], ...]
+    opposite: NDArray[np.int64]
+    is_straight: NDArray[np.bool_]
+
+    def light_state(self, light: int, t_s: float) -> LightState:
+        """State of light ``light`` at absolute time ``t_s`` (seconds) from its junction's cycle."""
+        rec = self.network.lights[light]
+        offset, green, yellow, all_red, n_phase = self.network.light_cycles[rec.junction]
+        slot = green + yellow + all_red
+        u = (t_s + offset) % (slot * n_phase)
+        k = int(u // slot)
+        r = u - k * slot
+        if k != rec.phase:
+            return LightState.RED
+        if r < green:
+            return LightState.GREEN
+        if r < green + yellow:
+            return LightState.YELLOW
+        return LightState.RED
+
+    def light_states(self, light: int, times_s: Array) -> NDArray[np.int8]:
+        """(T,) int8 :class:`LightState` values of ``light`` at ``times_s``."""
+        return np.array([self.light_state(light, float(t)).value for t in times_s], dtype=np.int8)
+
+
+def build_sim_map(net: RoadNetwork) -> SimMap:
+    """Precompute :class:`SimMap` for ``net``."""
+    index = net.lane_index()
+    centerlines = tuple(lane.centerline() for lane in net.lanes)
+    cums = tuple(arc_lengths(c) for c in centerlines)
+    length = np.array([c[-1] for c in cums])
+    speeds = []
+    for lane, c in zip(net.lanes, centerlines, strict=True):
+        if lane.road >= 0:
+            limit = ARTERIAL_SPEED_MPS if net.roads[lane.road].arterial else LOCAL_SPEED_MPS
+        else:
+            limit = ARTERIAL_SPEED_MPS
+        kappa = np.abs(polyline_curvature(c)) if len(c) >= 3 else np.zeros(len(c))
+        v = np.minimum(limit, np.sqrt(LATERAL_ACCEL_MPS2 / np.maximum(kappa, 1e-6)))
+        speeds.append(v)
+    successors = tuple(tuple(index[s] for s in lane.successors) for lane in net.lanes)
+    is_item = np.array([lane.is_connector for lane in net.lanes], dtype=bool)
+    preds: list[list[int]] = [[] for _ in net.lanes]
+    for i, ss in enumerate(successors):
+        for s in ss:
+            preds[s].append(i)
+    conflicts: list[set[int]] = [set() for _ in net.lanes]
+    by_junction: dict[int, list[int]] = {}
+    for i, lane in enumerate(net.lanes):
+        if is_item[i]:
+            by_junction.setdefault(lane.junction, []).append(i)
+    for items in by_junction.values():
+        for a_pos, a in enumerate(items):
+            pa = centerlines[a]
+            for b in items[a_pos + 1 :]:
+                if b in successors[a] or a in successors[b]:
+                    continue
+                pb = centerlines[b]
+                if np.hypot(*(pa[0] - pb[0])) < 0.5:
+                    continue  # a fork from one lane: car following orders them
+                lo = np.minimum(pa.min(0), pb.min(0))
+                if (pa.max(0) < pb.min(0) - 3).any() or (pb.max(0) < pa.min(0) - 3).any():
+                    continue
+                d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+                del lo
+                if d.min() < CONFLICT_DISTANCE_M:
+                    conflicts[a].add(b)
+                    conflicts[b].add(a)
+    control = tuple(lane.stop_control for lane in net.lanes)
+    light = np.array([lane.light for lane in net.lanes], dtype=np.int64)
+    # parallel lanes: same road, same heading at the start, not connectors
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, lane in enumerate(net.lanes):
+        if lane.road < 0 or lane.right_turn_only:
+            continue
+        yaw = lane.paths[0].start_pose[2]
+        ref = net.roads[lane.road]
+        d0 = ref.blocks[0][3][0] - ref.blocks[0][2][0]  # along the road's first block
+        forward = math.cos(yaw) * d0[0] + math.sin(yaw) * d0[1] > 0
+        groups.setdefault((lane.road, 0 if forward else 1), []).append(i)
+    parallel: list[tuple[int, ...]] = [() for _ in net.lanes]
+    opposite = np.full(len(net.lanes), -1, dtype=np.int64)
+    for (road, direction), members in groups.items():
+        for i in members:
+            si = centerlines[i][0]
+            near = [
+                j for j in members
+                if j != i and abs(float(np.hypot(*(centerlines[j][0] - si))) - net.lanes[i].width_m) < 0.3
+            ]
+            parallel[i] = tuple(near)
+        other = groups.get((road, 1 - direction), [])
+        for i in members:
+            if other:
+                mid = centerlines[i][len(centerlines[i]) // 2]
+                dists = [float(np.min(np.hypot(*(centerlines[j] - mid).T))) for j in other]
+                opposite[i] = other[int(np.argmin(dists))]
+    is_straight = np.array(
+        [len(lane.paths) == 1 and lane.paths[0].shape == "LSR" and lane.paths[0].segment_length[0] == 0.0
+         and lane.paths[0].segment_length[2] == 0.0 for lane in net.lanes],
+        dtype=bool,
+    )
+    del preds
+    return SimMap(
+        network=net,
+        centerlines=centerlines,
+        cum_m=cums,
+        length_m=length,
+        speed_mps=tuple(speeds),
+        successors=successors,
+        is_item=is_item,
+        conflicts=tuple(frozenset(c) for c in conflicts),
+        control=control,
+        light=light,
+        parallel=tuple(parallel),
+        opposite=opposite,
+        is_straight=is_straight,
+    )
+
+
+def turn_weight(net: RoadNetwork, lane: int) -> float:
+    """Route-choice weight of entering ``lane``: straight on is preferred."""
+    t = net.lanes[lane].turn
+    return {Turn.STRAIGHT: 3.0, Turn.LEFT: 1.0, Turn.RIGHT: 1.2, Turn.RING: 1.0}.get(t, 1.0)

@@ -1,0 +1,258 @@
+"""Vehicle traffic: IDM car following along routes, with junction reservations, stop signs and signals.
+
+Each vehicle drives along its :class:`Route`; its state is the arc length ``s`` along the route and the
+speed ``v``. At every step (``dt``):
+
+- the *leader* is the closest vehicle ahead whose current lane lies on this vehicle's route (so following
+  works across lane boundaries and after merges);
+- the desired speed looks ahead along the route: the vehicle slows before curves so that it can reach the
+  curve's speed with comfortable braking;
+- before entering a *junction item* (a connector or roundabout ring piece) a vehicle must reserve it. It
+  asks once within a braking-dependent distance of the item: a red light (or a yellow it can stop for)
+  refuses, a stop sign refuses until the vehicle has stood at the line for a second, and any conflicting
+  item reserved by someone else refuses (yielding). A refused item is a stopped obstacle at its entry;
+  a reservation is released once the vehicle has left the item. Vehicles refused for longer than
+  :data:`DEADLOCK_S` by conflicts alone are let through;
+- IDM gives the acceleration from the free-road term and the closest obstacle (leader, refused item,
+  or the route end of a vehicle that parks there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import NDArray
+
+from goalnet_data.map.controls import LightState, StopLineType
+from goalnet_data.sources.synthetic.routes import ROUTE_STEP_M, Route
+from goalnet_data.sources.synthetic.simmap import SimMap
+
+Array = NDArray[np.float64]
+
+DEADLOCK_S = 12.0
+LOOKAHEAD_POINTS = 110
+COMFORT_DECEL_MPS2 = 2.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Drivers:
+    """Per-vehicle IDM parameters, shape (A,) each.
+
+    Attributes:
+        length_m: vehicle length.
+        speed_factor: multiplies the allowed speed (driver's preference).
+        accel_mps2: IDM maximum acceleration a.
+        decel_mps2: IDM comfortable deceleration b.
+        headway_s: IDM time headway T.
+        min_gap_m: IDM jam distance s0.
+        max_speed_mps: the vehicle's own top speed (cyclists).
+    """
+
+    length_m: Array
+    speed_factor: Array
+    accel_mps2: Array
+    decel_mps2: Array
+    headway_s: Array
+    min_gap_m: Array
+    max_speed_mps: Array
+
+
+@dataclasses.dataclass(frozen=True)
+class TrafficResult:
+    """Simulated longitudinal states.
+
+    Attributes:
+        times_s: (S,) simulation times (seconds from the scene's simulation start).
+        s_m: (A, S) arc length along each route.
+        v_mps: (A, S) speed.
+        active: (A, S) bool, the vehicle is on the map (it leaves at the end of an open route).
+    """
+
+    times_s: Array
+    s_m: Array
+    v_mps: Array
+    active: NDArray[np.bool_]
+
+
+def _pad(rows: list[Array], fill: float) -> Array:
+    n = max(len(r) for r in rows)
+    out = np.full((len(rows), n), fill, dtype=np.float64)
+    for i, r in enumerate(rows):
+        out[i, : len(r)] = r
+        out[i, len(r) :] = r[-1] if fill != fill else fill
+    return out
+
+
+def simulate(
+    sm: SimMap,
+    routes: list[Route],
+    start_s: Array,
+    start_v: Array,
+    drivers: Drivers,
+    t0_abs_s: float,
+    duration_s: float,
+    dt_s: float = 0.25,
+) -> TrafficResult:
+    """Simulate vehicles along ``routes``.
+
+    Args:
+        sm: the precomputed map.
+        routes: (A) routes.
+        start_s: (A,) initial arc lengths along the routes.
+        start_v: (A,) initial speeds.
+        drivers: IDM parameters.
+        t0_abs_s: absolute time of the simulation start (traffic-light cycles run on absolute time).
+        duration_s: simulated time.
+        dt_s: step.
+
+    Returns:
+        :class:`TrafficResult` sampled every ``dt_s``.
+    """
+    n_agents = len(routes)
+    n_steps = round(duration_s / dt_s)
+    times: Array = np.arange(n_steps + 1, dtype=np.float64) * dt_s
+    if n_agents == 0:
+        z = np.zeros((0, n_steps + 1))
+        return TrafficResult(times, z, z, z.astype(bool))
+    lane_r = _pad([r.lane.astype(np.float64) for r in routes], float("nan")).astype(np.int64)
+    sin_r = _pad([r.s_in_lane for r in routes], float("nan"))
+    speed_r = _pad([r.speed_mps for r in routes], float("nan"))
+    n_pts = lane_r.shape[1]
+    route_len = np.array([r.length_m for r in routes])
+    stop_end = np.array([r.stop_at_end for r in routes])
+    n_lanes = len(sm.length_m)
+    entry = np.full((n_agents, n_lanes + 1), np.nan)  # column n_lanes: off-map (-1)
+    items: list[list[tuple[float, int, float]]] = []
+    for i, r in enumerate(routes):
+        mine = []
+        for lane, e in zip(r.lanes, r.entry_s, strict=True):
+            if np.isnan(entry[i, lane]):
+                entry[i, lane] = e
+            if sm.is_item[lane]:
+                mine.append((e, lane, e + float(sm.length_m[lane])))
+        items.append(mine)
+    ptr = np.zeros(n_agents, dtype=np.int64)
+    holders: dict[int, set[int]] = {}
+    held: list[set[int]] = [set() for _ in range(n_agents)]
+    stop_timer = np.zeros(n_agents)
+    wait_timer = np.zeros(n_agents)
+    s = start_s.astype(np.float64).copy()
+    v = start_v.astype(np.float64).copy()
+    active = np.ones(n_agents, dtype=bool)
+    half = drivers.length_m / 2
+    # items the vehicles already are on are theirs
+    for i in range(n_agents):
+        for e, lane, end in items[i]:
+            if e <= s[i] + half[i] and end >= s[i] - half[i]:
+                holders.setdefault(lane, set()).add(i)
+                held[i].add(lane)
+    s_hist = np.zeros((n_agents, n_steps + 1))
+    v_hist = np.zeros((n_agents, n_steps + 1))
+    a_hist = np.zeros((n_agents, n_steps + 1), dtype=bool)
+    s_hist[:, 0], v_hist[:, 0], a_hist[:, 0] = s, v, active
+    rows = np.arange(n_agents)
+    look = np.arange(LOOKAHEAD_POINTS)
+    sqrt_ab = 2.0 * np.sqrt(drivers.accel_mps2 * drivers.decel_mps2)
+    for step in range(1, n_steps + 1):
+        t_abs = t0_abs_s + times[step - 1]
+        idx = np.clip((s / ROUTE_STEP_M).astype(np.int64), 0, n_pts - 1)
+        lane_now = lane_r[rows, idx]
+        sin_now = sin_r[rows, idx]
+        # ---- leaders
+        col = np.where(lane_now >= 0, lane_now, n_lanes)
+        e_ij = entry[:, col]  # (A, A): entry of j's lane in i's route
+        centre_gap = e_ij + sin_now[None, :] - s[:, None]
+        ok = np.isfinite(centre_gap) & (centre_gap > 0) & active[None, :] & (lane_now >= 0)[None, :]
+        np.fill_diagonal(ok, False)
+        gap = np.where(ok, centre_gap - half[:, None] - half[None, :], np.inf)
+        lead = np.argmin(gap, axis=1)
+        lead_gap = gap[rows, lead]
+        lead_v = np.where(np.isfinite(lead_gap), v[lead], 0.0)
+        # ---- gates (junction reservations)
+        gate_gap = np.full(n_agents, np.inf)
+        order = np.argsort(
+            [items[i][ptr[i]][0] - s[i] if ptr[i] < len(items[i]) else np.inf for i in range(n_agents)],
+            kind="stable",
+        )
+        for i in order:
+            if not active[i]:
+                continue
+            mine = items[i]
+            while ptr[i] < len(mine) and mine[ptr[i]][2] < s[i] - half[i]:
+                lane = mine[ptr[i]][1]
+                holders.get(lane, set()).discard(i)
+                held[i].discard(lane)
+                ptr[i] += 1
+                stop_timer[i] = 0.0
+                wait_timer[i] = 0.0
+            for lane in list(held[i]):
+                # also release items left behind by rerouting
+                if not any(it[1] == lane for it in mine[ptr[i] :]):
+                    holders.get(lane, set()).discard(i)
+                    held[i].discard(lane)
+            if ptr[i] >= len(mine):
+                continue
+            e, lane, _ = mine[ptr[i]]
+            if lane in held[i]:
+                # already reserved: try to reserve the next item too when it follows directly
+                continue
+            d = e - (s[i] + half[i])
+            request = max(v[i] * v[i] / (2 * COMFORT_DECEL_MPS2) + 12.0, 22.0)
+            if d > request:
+                continue
+            if lead_gap[i] < d:
+                gate_gap[i] = d - 0.5
+                continue
+            closed = False
+            ctrl = sm.control[lane]
+            if sm.light[lane] >= 0:
+                state = sm.light_state(int(sm.light[lane]), t_abs)
+                if state == LightState.RED or (state == LightState.YELLOW and d > v[i] * v[i] / 7.0 + 1.0):
+                    closed = True
+            elif ctrl == StopLineType.STOP_SIGN:
+                if d < 4.0 and v[i] < 0.4:
+                    stop_timer[i] += dt_s
+                if stop_timer[i] < 1.0:
+                    closed = True
+            if not closed:
+                blocked = any(holders.get(c) and (holders[c] - {i}) for c in sm.conflicts[lane])
+                if blocked and wait_timer[i] < DEADLOCK_S:
+                    closed = True
+                    if v[i] < 0.5:
+                        wait_timer[i] += dt_s
+            if closed:
+                gate_gap[i] = d - 0.5
+            else:
+                holders.setdefault(lane, set()).add(i)
+                held[i].add(lane)
+        # ---- route end
+        end_gap = np.where(stop_end, route_len - s - half, np.inf)
+        # ---- IDM
+        ahead = np.clip(idx[:, None] + look[None, :], 0, n_pts - 1)
+        lim = speed_r[rows[:, None], ahead] * drivers.speed_factor[:, None]
+        dist = np.maximum(look[None, :] * ROUTE_STEP_M - half[:, None], 0.0)
+        v0 = np.min(np.sqrt(lim * lim + 2 * COMFORT_DECEL_MPS2 * dist), axis=1)
+        v0 = np.maximum(np.minimum(v0, drivers.max_speed_mps), 0.5)
+        obs_gap = np.minimum(np.minimum(lead_gap, gate_gap), end_gap)
+        obs_v = np.where(lead_gap <= np.minimum(gate_gap, end_gap), lead_v, 0.0)
+        dv = v - obs_v
+        s_star = drivers.min_gap_m + np.maximum(0.0, v * drivers.headway_s + v * dv / sqrt_ab)
+        inter = np.where(np.isfinite(obs_gap), (s_star / np.maximum(obs_gap, 0.2)) ** 2, 0.0)
+        acc = drivers.accel_mps2 * (1 - (v / v0) ** 4 - inter)
+        acc = np.maximum(acc, -9.0)
+        v_new = np.maximum(v + acc * dt_s, 0.0)
+        ds = 0.5 * (v + v_new) * dt_s
+        ds = np.minimum(ds, np.maximum(obs_gap - 0.3, 0.0))
+        v_new = np.where(ds <= 0.0, 0.0, v_new)
+        s = np.where(active, s + ds, s)
+        v = np.where(active, v_new, 0.0)
+        leaving = active & ~stop_end & (s >= route_len - 0.5)
+        for gone in np.flatnonzero(leaving).tolist():
+            for lane in held[gone]:
+                holders.get(lane, set()).discard(gone)
+            held[gone].clear()
+        active = active & ~leaving
+        s = np.minimum(s, route_len)
+        s_hist[:, step], v_hist[:, step], a_hist[:, step] = s, v, active
+    return TrafficResult(times, s_hist, v_hist, a_hist)
