@@ -45,6 +45,7 @@ class FrameFeatures:
         future_ac: (P, F, 2) ground-truth future in each path's frame (zeros where invalid).
         labels: :class:`PathLabels`.
         rasters: (P, 8, 80, 4) float32.
+        neighbors: :class:`Neighbors`, the closest other actors drawn in the rasters.
         goal_stats: goal-proposal counters of this frame.
     """
 
@@ -62,6 +63,7 @@ class FrameFeatures:
     future_ac: Array
     labels: PathLabels
     rasters: NDArray[np.float32]
+    neighbors: Neighbors
     goal_stats: GoalStats
 
 
@@ -171,5 +173,6 @@ def compute_frame_features(
         future_ac=future_ac,
         labels=labels,
         rasters=rasters,
+        neighbors=neighbors,
         goal_stats=stats,
     )

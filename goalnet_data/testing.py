@@ -215,3 +215,47 @@ def toy_scene(nx: int = 3, ny: int = 3, num_agents: int = 20, num_frames: int = 
     graph = city.graph()
     tracks = lane_following_tracks(graph, num_agents, num_frames, seed=seed)
     return Scene(f"toy-{nx}x{ny}-{seed}", "toy-grid", tracks, graph, city.stop_lines, city.traffic_lights)
+
+
+@dataclasses.dataclass(frozen=True)
+class ToySource:
+    """A deterministic :class:`goalnet_data.pipeline.source.SceneSource` of toy grid-city scenes.
+
+    Scene ``toy-<i>`` has ``num_agents`` cars on a ``grid`` x ``grid`` city, seeded by i. ``broken`` lists scene
+    indices whose load fails (for testing skip-and-record).
+    """
+
+    num_scenes: int = 4
+    grid: int = 3
+    num_agents: int = 12
+    num_frames: int = 30
+    broken: tuple[int, ...] = ()
+    name: str = "toy"
+
+    def describe(self) -> dict[str, object]:
+        """Manifest description."""
+        return {
+            "kind": self.name,
+            "scenes": self.num_scenes,
+            "grid": self.grid,
+            "agents": self.num_agents,
+            "frames": self.num_frames,
+            "broken": list(self.broken),
+        }
+
+    def scene_keys(self) -> list[str]:
+        """toy-0 .. toy-(n-1)."""
+        return [f"toy-{i}" for i in range(self.num_scenes)]
+
+    def load(self, key: str):  # type: ignore[no-untyped-def]  # SourceScene; imported lazily (no cycle)
+        """Build the scene for ``key``."""
+        from goalnet_data.errors import SourceFormatError
+        from goalnet_data.pipeline.source import SourceScene, default_targets
+
+        i = int(key.split("-")[1])
+        if i in self.broken:
+            raise SourceFormatError(f"<toy>/{key}", key, "tracks", "deliberately broken test scene")
+        scene = toy_scene(self.grid, self.grid, self.num_agents, self.num_frames, seed=i)
+        scene = dataclasses.replace(scene, scene_id=key)
+        ids = tuple(f"{key}-s{t}" for t in range(self.num_frames))
+        return SourceScene(scene, ids, default_targets(scene), "train")

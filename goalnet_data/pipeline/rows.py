@@ -1,0 +1,125 @@
+"""FrameFeatures -> shard rows (one Arrow record batch per frame), in the actor frame."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pyarrow as pa
+from numpy.typing import NDArray
+
+from goalnet_data.features import FrameFeatures
+from goalnet_data.geometry.transforms import actor_from_world, wrap_angle
+from goalnet_data.scene.categories import AgentCategory
+from goalnet_data.scene.scene import Scene
+from goalnet_data.shards import schema as S
+from goalnet_data.shards.tensors import fixed_tensor, ragged_tensor
+
+_F32 = pa.float32()
+
+
+def _rotate(vec: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """World vectors (A, 2) into the actor frame of headings (A,)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * vec[:, 0] + s * vec[:, 1], -s * vec[:, 0] + c * vec[:, 1]], axis=-1)
+
+
+def frame_rows(
+    scene: Scene,
+    features: FrameFeatures,
+    sample_id: str,
+    split: str,
+    parked: NDArray[np.bool_],
+) -> pa.RecordBatch:
+    """Rows for every target actor of one frame.
+
+    Args:
+        scene: the scene the features come from.
+        features: :func:`goalnet_data.features.compute_frame_features` output.
+        sample_id: the frame's sample id.
+        split: split name written into each row.
+        parked: (A,) parked flag of each target at the frame.
+
+    Returns:
+        A record batch with :data:`goalnet_data.shards.schema.COLUMNS`.
+    """
+    f = features
+    tracks = scene.tracks
+    n = len(f.agents)
+    st = f.states
+    pose = np.stack([st.xy[:, 0], st.xy[:, 1], st.yaw], axis=-1)  # (A, 3)
+    g = f.goals
+    path_pose = pose[g.actor]
+    nb = f.neighbors
+    nb_xy = np.where(nb.valid[..., None], actor_from_world(nb.xy, pose), 0.0)
+    nb_yaw = np.where(nb.valid, wrap_angle(nb.yaw - st.yaw[:, None]), 0.0)
+    fut_ok = f.future_valid
+    last = f.future_xy[:, -1] - st.xy
+    displacement = np.where(fut_ok[:, -1], np.hypot(last[:, 0], last[:, 1]), 0.0)
+    lane_ids = pa.array([g.lane_ids_of(p, scene.lanes) for p in range(g.num_paths)], type=pa.list_(pa.string()))
+    names = [AgentCategory(int(c)).name for c in tracks.category[f.agents]]
+    po = g.path_offsets
+    columns: dict[str, pa.Array] = {
+        "scene_id": pa.array([scene.scene_id] * n, pa.string()),
+        "sample_id": pa.array([sample_id] * n, pa.string()),
+        "actor_id": pa.array(tracks.ids[f.agents].tolist(), pa.string()),
+        "timestamp_us": pa.array(np.full(n, f.timestamp_us, np.int64)),
+        "map_name": pa.array([scene.map_name] * n, pa.string()),
+        "split": pa.array([split] * n, pa.string()),
+        "frame_index": pa.array(np.full(n, f.frame, np.int32)),
+        "world_from_actor": fixed_tensor(pose, pa.float64()),
+        "category": pa.array(tracks.category[f.agents].astype(np.int8)),
+        "category_name": pa.array(names, pa.string()),
+        "length_m": pa.array(st.length.astype(np.float32)),
+        "width_m": pa.array(st.width.astype(np.float32)),
+        "speed_mps": pa.array(st.speed.astype(np.float32)),
+        "velocity_xy": fixed_tensor(_rotate(st.velocity, st.yaw).astype(np.float32), _F32),
+        "acceleration_xy": fixed_tensor(_rotate(st.acceleration, st.yaw).astype(np.float32), _F32),
+        "yaw_rate_rps": pa.array(st.yaw_rate.astype(np.float32)),
+        "velocity_valid": pa.array(st.velocity_valid),
+        "acceleration_valid": pa.array(st.acceleration_valid),
+        "history_xy": fixed_tensor(
+            np.where(f.history_valid[..., None], actor_from_world(f.history_xy, pose), 0.0).astype(np.float32), _F32
+        ),
+        "history_valid": fixed_tensor(f.history_valid, pa.bool_()),
+        "future_xy": fixed_tensor(
+            np.where(fut_ok[..., None], actor_from_world(f.future_xy, pose), 0.0).astype(np.float32), _F32
+        ),
+        "future_valid": fixed_tensor(fut_ok, pa.bool_()),
+        "rollout_xy": fixed_tensor(actor_from_world(f.rollout_xy, pose).astype(np.float32), _F32),
+        "neighbors_xy": fixed_tensor(nb_xy.astype(np.float32), _F32),
+        "neighbors_yaw": fixed_tensor(nb_yaw.astype(np.float32), _F32),
+        "neighbors_size": fixed_tensor(np.stack([nb.length, nb.width], axis=-1).astype(np.float32), _F32),
+        "neighbors_speed": fixed_tensor(nb.speed.astype(np.float32), _F32),
+        "neighbors_valid": fixed_tensor(nb.valid, pa.bool_()),
+        "num_goals": pa.array(np.diff(po).astype(np.int32)),
+        "goal_paths_xy": ragged_tensor(actor_from_world(g.points, path_pose).astype(np.float32), po, _F32),
+        "goal_paths_valid": ragged_tensor(g.valid, po, pa.bool_()),
+        "goal_path_length_m": ragged_tensor(g.length_m.astype(np.float32), po, _F32),
+        "goal_lane_ids": pa.ListArray.from_arrays(pa.array(po.astype(np.int32)), lane_ids),
+        "goal_rasters": ragged_tensor(f.rasters, po, _F32),
+        "goal_rollouts_ac": ragged_tensor(f.rollout_ac.astype(np.float32), po, _F32),
+        "future_ac": ragged_tensor(f.future_ac.astype(np.float32), po, _F32),
+        "goal_max_cross_track_m": ragged_tensor(f.labels.max_cross_track_m.astype(np.float32), po, _F32),
+        "goal_followed": ragged_tensor(f.labels.followed, po, pa.bool_()),
+        "target_probs": ragged_tensor(f.labels.target_probs.astype(np.float32), f.labels.target_offsets, _F32),
+        "is_parked": pa.array(np.asarray(parked, dtype=bool)),
+        "has_full_future": pa.array(fut_ok.all(axis=1)),
+        "future_displacement_m": pa.array(displacement.astype(np.float32)),
+        "label_valid": pa.array(f.labels.label_valid),
+    }
+    schema = S.arrow_schema()
+    return pa.RecordBatch.from_arrays([columns[c.name] for c in S.COLUMNS], schema=schema)
+
+
+def empty_batch() -> pa.RecordBatch:
+    """A batch with no rows and the shard schema."""
+    schema = S.arrow_schema()
+    return pa.RecordBatch.from_arrays([pa.array([], type=c.type) for c in S.COLUMNS], schema=schema)
+
+
+def concat(batches: Sequence[pa.RecordBatch]) -> pa.Table:
+    """Batches -> one table with the shard schema."""
+    if not batches:
+        return pa.Table.from_batches([empty_batch()])
+    return pa.Table.from_batches(list(batches))

@@ -1,0 +1,47 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from goalnet_data.map import LaneType
+from goalnet_data.pipeline.config import PipelineConfig, PipelineConfigError, load_pipeline
+
+
+def test_paper_pipeline_file_equals_the_code_defaults() -> None:
+    p = load_pipeline("goalnet-paper")
+    assert p.name == "goalnet-paper"
+    assert p.config_hash() == PipelineConfig().config_hash()
+    assert p.features.goals.lane_types == (LaneType.VEHICLE, LaneType.BUS)
+
+
+def test_hash_changes_with_any_value(tmp_path: Path) -> None:
+    f = tmp_path / "p.toml"
+    f.write_text('name = "wide"\n[goals]\nsearch_radius_m = 3.0\n')
+    p = load_pipeline(f)
+    assert p.features.goals.search_radius_m == 3.0 and p.name == "wide"
+    assert p.config_hash() != PipelineConfig().config_hash()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[goals]\nradius = 2\n", "unknown key 'radius'"),
+        ("[nope]\n", "unknown section"),
+        ("[goals]\nsearch_radius_m = -1\n", "search_radius_m"),
+        ("[goals]\nlane_types = ['TRAM']\n", "unknown lane type"),
+        ("[raster]\nalong_cells = 40\n", "shard schema"),
+        ("[goals\n", "invalid TOML"),
+    ],
+)
+def test_bad_pipeline_files_name_file_and_key(tmp_path: Path, text: str, message: str) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(PipelineConfigError, match=message) as exc:
+        load_pipeline(f)
+    assert str(f) in str(exc.value)
+
+
+def test_missing_pipeline() -> None:
+    with pytest.raises(PipelineConfigError, match="not found"):
+        load_pipeline("no-such-pipeline")
