@@ -220,7 +220,8 @@ class _Builder:
         rid = self.tok("road_segment")
         self.road_ids.append(rid)
         hw = self.half_width(r)
-        dense = np.asarray([_pose_on(ref, s) for s in np.linspace(0.0, length, max(int(length / 2.0), 2))])
+        n_dense = 2 if len(ref) == 1 and ref[0].turn == 0 else max(int(length / 4.0), 2)
+        dense = np.asarray([_pose_on(ref, s) for s in np.linspace(0.0, length, n_dense)])
         blocks = []
         dividers = []
         for direction in (0, 1):
