@@ -118,15 +118,16 @@ def _deserialize(data: bytes) -> pa.Table:
     return pa.ipc.open_stream(pa.py_buffer(data)).read_all()
 
 
-def _process(key: str) -> tuple[str, bytes | None, dict[str, int], str]:
-    """Worker: (key, Arrow stream bytes or None, stats counters, error message)."""
+def _process(key: str) -> tuple[str, bytes | None, dict[str, int], str, dict[str, Any] | None]:
+    """Worker: (key, Arrow stream bytes or None, stats counters, error message, ingest report)."""
     source: SceneSource = _WORKER["source"]
     pipeline: PipelineConfig = _WORKER["pipeline"]
     try:
-        table, stats = scene_table(source.load(key), pipeline)
+        loaded = source.load(key)
+        table, stats = scene_table(loaded, pipeline)
     except (GoalnetError, ValueError) as exc:
-        return key, None, {}, f"{type(exc).__name__}: {exc}"
-    return key, _serialize(table), stats.to_dict(), ""
+        return key, None, {}, f"{type(exc).__name__}: {exc}", None
+    return key, _serialize(table), stats.to_dict(), "", loaded.report
 
 
 def _results(keys: list[str], source: SceneSource, pipeline: PipelineConfig, workers: int) -> Iterator[Any]:
@@ -269,6 +270,10 @@ def build_dataset(
     pending_covered: list[str] = []
     pending_skipped: list[dict[str, str]] = []
     pending_stats = BuildStats()
+    pending_reports: dict[str, Any] = {}
+    reports: dict[str, Any] = {}
+    for m in kept:
+        reports.update(m.get("reports", {}))
     bar = Progress(len(keys), enabled=progress, done=len(keys) - len(remaining))
 
     def flush() -> None:
@@ -286,12 +291,15 @@ def build_dataset(
             "covered": list(pending_covered),
             "skipped": list(pending_skipped),
             "statistics": pending_stats.to_dict(),
+            "reports": dict(pending_reports),
             "build_fingerprint": fingerprint,
         }
         atomic_write_json(out / SHARD_DIR / f"shard-{index:05d}.json", meta)
         shards.append(meta)
         total.merge(pending_stats)
         skipped.extend(pending_skipped)
+        reports.update(pending_reports)
+        pending_reports.clear()
         pending.clear()
         pending_scenes.clear()
         pending_covered.clear()
@@ -300,8 +308,10 @@ def build_dataset(
             setattr(pending_stats, f, 0)
 
     rows_pending = 0
-    for key, data, counters, error in _results(remaining, source, pipeline, workers):
+    for key, data, counters, error, report in _results(remaining, source, pipeline, workers):
         pending_covered.append(key)
+        if report is not None:
+            pending_reports[key] = report
         if data is None:
             if strict:
                 raise GoalnetError(f"scene {key}: {error}")
@@ -324,6 +334,7 @@ def build_dataset(
     else:  # only skipped scenes since the last shard: nothing to write, the manifest records them
         total.merge(pending_stats)
         skipped.extend(pending_skipped)
+        reports.update(pending_reports)
     bar.close()
     listed = shards
     manifest = {
@@ -346,6 +357,8 @@ def build_dataset(
         "statistics": total.summary(),
         "skipped": skipped,
     }
+    if reports:
+        manifest["ingest_reports"] = reports
     atomic_write_json(manifest_path, manifest)
     seconds = time.perf_counter() - start
     return BuildResult(

@@ -25,12 +25,14 @@ class SourceScene:
         sample_ids: (T,) sample id of each frame.
         targets: (T, A) bool, build a row for agent a at frame t.
         split: split name written into the rows.
+        report: optional JSON-ready ingest report of this input (kept in the manifest under ``ingest_reports``).
     """
 
     scene: Scene
     sample_ids: tuple[str, ...]
     targets: NDArray[np.bool_]
     split: str
+    report: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         """Check shapes."""
