@@ -1,0 +1,97 @@
+"""Typed field access for nuScenes JSON records: every failure names file, record and field."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from goalnet_data.errors import SourceFormatError
+
+
+def record_id(record: Any, index: int) -> str:
+    """The record's token when it has a string one, else ``#index`` (its position in the file)."""
+    if isinstance(record, dict):
+        tok = record.get("token")
+        if isinstance(tok, str) and tok:
+            return tok
+    return f"#{index}"
+
+
+class RecordReader:
+    """Reads fields of the records of one file, raising :class:`SourceFormatError` on bad values.
+
+    Attributes:
+        path: the file, as it appears in messages.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = str(path)
+
+    def error(self, record: Any, index: int, field: str, problem: str) -> SourceFormatError:
+        """A :class:`SourceFormatError` for ``field`` of ``record``."""
+        return SourceFormatError(self.path, record_id(record, index), field, problem)
+
+    def obj(self, record: Any, index: int) -> dict[str, Any]:
+        """``record`` itself, checked to be a JSON object."""
+        if not isinstance(record, dict):
+            raise SourceFormatError(self.path, f"#{index}", "-", f"expected a JSON object, got {type(record).__name__}")
+        return record
+
+    def get(self, record: dict[str, Any], index: int, field: str) -> Any:
+        """The raw value of a required field."""
+        try:
+            return record[field]
+        except KeyError:
+            raise self.error(record, index, field, "missing") from None
+
+    def str_(self, record: dict[str, Any], index: int, field: str, *, allow_empty: bool = True) -> str:
+        """A string field (``""`` means "none" in nuScenes; refused when ``allow_empty`` is False)."""
+        value = self.get(record, index, field)
+        if not isinstance(value, str):
+            raise self.error(record, index, field, f"expected a string, got {value!r}")
+        if not value and not allow_empty:
+            raise self.error(record, index, field, "empty")
+        return value
+
+    def int_(self, record: dict[str, Any], index: int, field: str) -> int:
+        """An integer field (bools refused)."""
+        value = self.get(record, index, field)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise self.error(record, index, field, f"expected an integer, got {value!r}")
+        return value
+
+    def bool_(self, record: dict[str, Any], index: int, field: str) -> bool:
+        """A boolean field."""
+        value = self.get(record, index, field)
+        if not isinstance(value, bool):
+            raise self.error(record, index, field, f"expected true/false, got {value!r}")
+        return value
+
+    def float_(self, record: dict[str, Any], index: int, field: str) -> float:
+        """A finite number."""
+        value = self.get(record, index, field)
+        return self.finite(record, index, field, value)
+
+    def finite(self, record: dict[str, Any], index: int, field: str, value: Any) -> float:
+        """``value`` as a finite float, or an error naming ``field``."""
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise self.error(record, index, field, f"expected a number, got {value!r}")
+        out = float(value)
+        if not math.isfinite(out):
+            raise self.error(record, index, field, f"non-finite value {value!r}")
+        return out
+
+    def floats(self, record: dict[str, Any], index: int, field: str, n: int) -> list[float]:
+        """A list of exactly ``n`` finite numbers."""
+        value = self.get(record, index, field)
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(record, index, field, f"expected a list of {n} numbers, got {value!r}")
+        return [self.finite(record, index, field, v) for v in value]
+
+    def str_list(self, record: dict[str, Any], index: int, field: str) -> list[str]:
+        """A list of strings."""
+        value = self.get(record, index, field)
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise self.error(record, index, field, f"expected a list of strings, got {value!r}")
+        return value

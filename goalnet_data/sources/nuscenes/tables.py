@@ -1,0 +1,473 @@
+"""The nuScenes v1.0 tables needed for prediction, read without nuscenes-devkit into compact arrays.
+
+Read tables (``<dataroot>/<version>/<table>.json``): scene, sample, sample_annotation, instance,
+category, attribute, log and map are required; sample_data, calibrated_sensor, sensor and ego_pose are
+optional (generated data may leave them out or empty, and then there is no ego track). visibility is
+not read. Every table is streamed with :func:`~goalnet_data.sources.nuscenes.jsonstream.iter_json_list`;
+annotations are kept struct-of-arrays (tokens as fixed-width bytes, foreign keys as int32 indices,
+geometry as float64), about 150 bytes per annotation instead of ~1 kB of JSON text.
+
+Checks (each a :class:`~goalnet_data.errors.SourceFormatError` naming file, record token and field):
+missing files, malformed JSON, missing or mistyped fields, NaN/inf numbers, dangling tokens
+(``sample.scene_token``, ``sample_annotation.{sample,instance,attribute}_token(s)``, ``prev``/``next``,
+``instance.category_token``, ``scene.log_token`` / ``first_sample_token``), duplicate tokens and
+duplicate (sample, instance) annotations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from goalnet_data.errors import GoalnetError, SourceFormatError
+from goalnet_data.sources.nuscenes.jsonstream import DEFAULT_CHUNK_CHARS, iter_json_list
+from goalnet_data.sources.nuscenes.records import RecordReader
+
+logger = logging.getLogger(__name__)
+
+VERSIONS = ("v1.0-mini", "v1.0-trainval", "v1.0-test")
+"""The nuScenes versions this reader accepts."""
+
+REQUIRED_TABLES = ("scene", "sample", "sample_annotation", "instance", "category", "attribute", "log", "map")
+"""Tables that must exist (``sample_annotation`` may be ``[]``, as in v1.0-test)."""
+
+PARKED_ATTRIBUTE = "vehicle.parked"
+_BATCH = 65536
+_MAX_ATTRIBUTES = 64
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneRecord:
+    """One ``scene`` record.
+
+    Attributes:
+        token: scene token.
+        name: scene name (``scene-0061``).
+        description: free text.
+        log_token: the log's token.
+        nbr_samples: number of keyframes the table claims.
+        first_sample_token: first keyframe.
+    """
+
+    token: str
+    name: str
+    description: str
+    log_token: str
+    nbr_samples: int
+    first_sample_token: str
+
+
+@dataclasses.dataclass(frozen=True)
+class LogRecord:
+    """One ``log`` record: ``location`` is the map name."""
+
+    token: str
+    logfile: str
+    location: str
+
+
+@dataclasses.dataclass(frozen=True)
+class AnnotationTable:
+    """All ``sample_annotation`` records, struct-of-arrays, in file order. M annotations.
+
+    Attributes:
+        token: (M,) bytes annotation tokens.
+        sample: (M,) int32 index into the sample table.
+        instance: (M,) int32 index into the instance table.
+        translation: (M, 3) float64 global box centre.
+        size: (M, 3) float64 [width, length, height].
+        rotation: (M, 4) float64 quaternion [w, x, y, z].
+        attributes: (M,) uint64 bit mask over the attribute table (bit i = attribute i).
+        prev: (M,) int32 index of the previous annotation of the instance, -1 for none.
+        next: (M,) int32 index of the next annotation, -1 for none.
+    """
+
+    token: NDArray[np.bytes_]
+    sample: NDArray[np.int32]
+    instance: NDArray[np.int32]
+    translation: NDArray[np.float64]
+    size: NDArray[np.float64]
+    rotation: NDArray[np.float64]
+    attributes: NDArray[np.uint64]
+    prev: NDArray[np.int32]
+    next: NDArray[np.int32]
+
+    def __len__(self) -> int:
+        """M."""
+        return len(self.token)
+
+
+@dataclasses.dataclass(frozen=True)
+class Tables:
+    """The prediction tables of one version. S samples, I instances.
+
+    Attributes:
+        version_dir: ``<dataroot>/<version>``.
+        scenes: scene records in table order.
+        logs: log records in table order.
+        sample_tokens: (S,) sample tokens in table order.
+        sample_timestamp_us: (S,) int64.
+        sample_scene: (S,) int32 scene index.
+        instance_tokens: (I,) instance tokens.
+        instance_category: (I,) int32 category index.
+        category_names: category names in table order.
+        attribute_names: attribute names in table order.
+        annotations: :class:`AnnotationTable`.
+    """
+
+    version_dir: Path
+    scenes: tuple[SceneRecord, ...]
+    logs: tuple[LogRecord, ...]
+    sample_tokens: tuple[str, ...]
+    sample_timestamp_us: NDArray[np.int64]
+    sample_scene: NDArray[np.int32]
+    sample_next: NDArray[np.int32]
+    instance_tokens: tuple[str, ...]
+    instance_category: NDArray[np.int32]
+    category_names: tuple[str, ...]
+    attribute_names: tuple[str, ...]
+    annotations: AnnotationTable
+
+    def table_path(self, table: str) -> Path:
+        """``<version_dir>/<table>.json``."""
+        return self.version_dir / f"{table}.json"
+
+
+def version_dir(dataroot: str | Path, version: str) -> Path:
+    """``<dataroot>/<version>``, checked.
+
+    Raises:
+        SourceFormatError: unknown version, or the folder is missing.
+    """
+    root = Path(dataroot)
+    if version not in VERSIONS:
+        raise SourceFormatError(str(root), version, "version", f"unknown nuScenes version; expected one of {VERSIONS}")
+    vdir = root / version
+    if not vdir.is_dir():
+        raise SourceFormatError(str(vdir), version, "version", "no such folder in the dataroot")
+    return vdir
+
+
+def table_file(vdir: Path, table: str) -> Path:
+    """The path of a required table, which must exist."""
+    path = vdir / f"{table}.json"
+    if not path.is_file():
+        raise SourceFormatError(str(path), "-", "-", f"missing table {table!r}")
+    return path
+
+
+def _records(path: Path, chunk_chars: int) -> Iterator[tuple[int, dict[str, Any], RecordReader]]:
+    rd = RecordReader(path)
+    for i, rec in enumerate(iter_json_list(path, chunk_chars)):
+        yield i, rd.obj(rec, i), rd
+
+
+def _index(tokens: Sequence[str], path: Path) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for i, tok in enumerate(tokens):
+        if tok in out:
+            raise SourceFormatError(str(path), tok, "token", f"duplicate token (records #{out[tok]} and #{i})")
+        out[tok] = i
+    return out
+
+
+def _ref(index: dict[str, int], rd: RecordReader, rec: dict[str, Any], i: int, field: str, table: str) -> int:
+    tok = rd.str_(rec, i, field)
+    try:
+        return index[tok]
+    except KeyError:
+        raise rd.error(rec, i, field, f"dangling token {tok!r}: no such {table}") from None
+
+
+def load_tables(dataroot: str | Path, version: str, chunk_chars: int = DEFAULT_CHUNK_CHARS) -> Tables:
+    """Read the prediction tables of ``version`` under ``dataroot``.
+
+    Args:
+        dataroot: the nuScenes dataroot.
+        version: one of :data:`VERSIONS`.
+        chunk_chars: streaming chunk size (see :mod:`~goalnet_data.sources.nuscenes.jsonstream`).
+
+    Returns:
+        :class:`Tables`.
+
+    Raises:
+        SourceFormatError: see the module docstring.
+    """
+    vdir = version_dir(dataroot, version)
+    paths = {t: table_file(vdir, t) for t in REQUIRED_TABLES}
+
+    categories = [
+        (rd.str_(r, i, "token", allow_empty=False), rd.str_(r, i, "name"))
+        for i, r, rd in _records(paths["category"], chunk_chars)
+    ]
+    category_index = _index([c[0] for c in categories], paths["category"])
+    attributes = [
+        (rd.str_(r, i, "token", allow_empty=False), rd.str_(r, i, "name"))
+        for i, r, rd in _records(paths["attribute"], chunk_chars)
+    ]
+    if len(attributes) > _MAX_ATTRIBUTES:
+        raise SourceFormatError(str(paths["attribute"]), "-", "-", f"more than {_MAX_ATTRIBUTES} attributes")
+    attribute_index = _index([a[0] for a in attributes], paths["attribute"])
+
+    logs = tuple(
+        LogRecord(
+            rd.str_(r, i, "token", allow_empty=False),
+            rd.str_(r, i, "logfile"),
+            rd.str_(r, i, "location", allow_empty=False),
+        )
+        for i, r, rd in _records(paths["log"], chunk_chars)
+    )
+    log_index = _index([lg.token for lg in logs], paths["log"])
+    for i, r, rd in _records(paths["map"], chunk_chars):
+        for tok in rd.str_list(r, i, "log_tokens"):
+            if tok not in log_index:
+                raise rd.error(r, i, "log_tokens", f"dangling token {tok!r}: no such log")
+
+    scene_rows: list[tuple[int, dict[str, Any], RecordReader]] = list(_records(paths["scene"], chunk_chars))
+    scene_index = _index([rd.str_(r, i, "token", allow_empty=False) for i, r, rd in scene_rows], paths["scene"])
+
+    sample_tok: list[str] = []
+    sample_ts: list[int] = []
+    sample_scene: list[int] = []
+    sample_next_tok: list[tuple[str, int, dict[str, Any], RecordReader]] = []
+    for i, r, rd in _records(paths["sample"], chunk_chars):
+        sample_tok.append(rd.str_(r, i, "token", allow_empty=False))
+        sample_ts.append(rd.int_(r, i, "timestamp"))
+        sample_scene.append(_ref(scene_index, rd, r, i, "scene_token", "scene"))
+        sample_next_tok.append((rd.str_(r, i, "next"), i, r, rd))
+    sample_index = _index(sample_tok, paths["sample"])
+    sample_next = np.array(
+        [-1 if not tok else _ref(sample_index, rd, r, i, "next", "sample") for tok, i, r, rd in sample_next_tok],
+        dtype=np.int32,
+    )
+    del sample_next_tok
+
+    scenes: list[SceneRecord] = []
+    for i, r, rd in scene_rows:
+        log_i = _ref(log_index, rd, r, i, "log_token", "log")
+        first = rd.str_(r, i, "first_sample_token", allow_empty=False)
+        if first not in sample_index:
+            raise rd.error(r, i, "first_sample_token", f"dangling token {first!r}: no such sample")
+        scenes.append(
+            SceneRecord(
+                token=rd.str_(r, i, "token"),
+                name=rd.str_(r, i, "name", allow_empty=False),
+                description=str(r.get("description", "")),
+                log_token=logs[log_i].token,
+                nbr_samples=rd.int_(r, i, "nbr_samples"),
+                first_sample_token=first,
+            )
+        )
+
+    instance_tok: list[str] = []
+    instance_cat: list[int] = []
+    for i, r, rd in _records(paths["instance"], chunk_chars):
+        instance_tok.append(rd.str_(r, i, "token", allow_empty=False))
+        instance_cat.append(_ref(category_index, rd, r, i, "category_token", "category"))
+    instance_index = _index(instance_tok, paths["instance"])
+
+    annotations = _load_annotations(
+        paths["sample_annotation"], chunk_chars, sample_index, instance_index, attribute_index
+    )
+    logger.info(
+        "%s: %d scenes, %d samples, %d instances, %d annotations",
+        vdir,
+        len(scenes),
+        len(sample_tok),
+        len(instance_tok),
+        len(annotations),
+    )
+    return Tables(
+        version_dir=vdir,
+        scenes=tuple(scenes),
+        logs=logs,
+        sample_tokens=tuple(sample_tok),
+        sample_timestamp_us=np.array(sample_ts, dtype=np.int64),
+        sample_scene=np.array(sample_scene, dtype=np.int32),
+        sample_next=sample_next,
+        instance_tokens=tuple(instance_tok),
+        instance_category=np.array(instance_cat, dtype=np.int32),
+        category_names=tuple(c[1] for c in categories),
+        attribute_names=tuple(a[1] for a in attributes),
+        annotations=annotations,
+    )
+
+
+class _AnnotationBatches:
+    """Accumulates annotation fields in batches of plain lists, flushed to numpy arrays."""
+
+    def __init__(self) -> None:
+        keys = ("token", "sample", "instance", "geom", "attr", "prev", "next")
+        self.cols: dict[str, list[Any]] = {k: [] for k in keys}
+        self.done: dict[str, list[NDArray[Any]]] = {k: [] for k in self.cols}
+
+    def flush(self) -> None:
+        c = self.cols
+        if not c["token"]:
+            return
+        self.done["token"].append(np.array(c["token"], dtype=np.bytes_))
+        self.done["prev"].append(np.array(c["prev"], dtype=np.bytes_))
+        self.done["next"].append(np.array(c["next"], dtype=np.bytes_))
+        self.done["sample"].append(np.array(c["sample"], dtype=np.int32))
+        self.done["instance"].append(np.array(c["instance"], dtype=np.int32))
+        self.done["geom"].append(np.array(c["geom"], dtype=np.float64).reshape(-1, 10))
+        self.done["attr"].append(np.array(c["attr"], dtype=np.uint64))
+        for v in c.values():
+            v.clear()
+
+    def concat(self, key: str, empty: NDArray[Any]) -> NDArray[Any]:
+        parts = self.done.pop(key)
+        return np.concatenate(parts) if parts else empty
+
+
+def _load_annotations(
+    path: Path,
+    chunk_chars: int,
+    sample_index: dict[str, int],
+    instance_index: dict[str, int],
+    attribute_index: dict[str, int],
+) -> AnnotationTable:
+    acc = _AnnotationBatches()
+    c = acc.cols
+    rd = RecordReader(path)
+    for i, rec in enumerate(iter_json_list(path, chunk_chars)):
+        try:  # fast path; any surprise is diagnosed field by field below
+            tok = rec["token"]
+            s_i = sample_index[rec["sample_token"]]
+            n_i = instance_index[rec["instance_token"]]
+            tr, sz, rot = rec["translation"], rec["size"], rec["rotation"]
+            if len(tr) != 3 or len(sz) != 3 or len(rot) != 4:
+                raise TypeError
+            geom = [*tr, *sz, *rot]
+            mask = 0
+            for a in rec["attribute_tokens"]:
+                mask |= 1 << attribute_index[a]
+            prev, nxt = rec["prev"], rec["next"]
+            if (
+                not isinstance(tok, str)
+                or not tok
+                or len(geom) != 10
+                or not isinstance(prev, str)
+                or not isinstance(nxt, str)
+                or not all(type(g) in (float, int) for g in geom)
+            ):
+                raise TypeError
+        except (KeyError, TypeError, ValueError):
+            _diagnose_annotation(rd, rec, i, sample_index, instance_index, attribute_index)
+            raise rd.error(rec, i, "-", "unreadable annotation") from None
+        c["token"].append(tok.encode())
+        c["sample"].append(s_i)
+        c["instance"].append(n_i)
+        c["geom"].extend(geom)
+        c["attr"].append(mask)
+        c["prev"].append(prev.encode())
+        c["next"].append(nxt.encode())
+        if len(c["token"]) >= _BATCH:
+            acc.flush()
+    acc.flush()
+    tokens = acc.concat("token", np.zeros(0, dtype="S1"))
+    geom_all = acc.concat("geom", np.zeros((0, 10)))
+    bad = ~np.isfinite(geom_all)
+    if bad.any():
+        row, col = (int(v) for v in np.argwhere(bad)[0])
+        field = ("translation", "size", "rotation")[0 if col < 3 else (1 if col < 6 else 2)]
+        raise SourceFormatError(str(path), tokens[row].decode(), field, f"non-finite value {geom_all[row, col]}")
+    order = np.argsort(tokens, kind="stable")
+    sorted_tokens = tokens[order]
+    if len(tokens) > 1 and (sorted_tokens[1:] == sorted_tokens[:-1]).any():
+        k = int(np.argmax(sorted_tokens[1:] == sorted_tokens[:-1]))
+        raise SourceFormatError(str(path), sorted_tokens[k].decode(), "token", "duplicate token")
+    links = {}
+    for key in ("prev", "next"):
+        ref = acc.concat(key, np.zeros(0, dtype="S1"))
+        links[key] = _resolve(ref, tokens, sorted_tokens, order, path, key)
+    sample = acc.concat("sample", np.zeros(0, np.int32))
+    instance = acc.concat("instance", np.zeros(0, np.int32))
+    _check_unique_pairs(sample, instance, tokens, path)
+    return AnnotationTable(
+        token=tokens,
+        sample=sample,
+        instance=instance,
+        translation=np.ascontiguousarray(geom_all[:, 0:3]),
+        size=np.ascontiguousarray(geom_all[:, 3:6]),
+        rotation=np.ascontiguousarray(geom_all[:, 6:10]),
+        attributes=acc.concat("attr", np.zeros(0, np.uint64)),
+        prev=links["prev"],
+        next=links["next"],
+    )
+
+
+def _resolve(
+    ref: NDArray[np.bytes_],
+    tokens: NDArray[np.bytes_],
+    sorted_tokens: NDArray[np.bytes_],
+    order: NDArray[np.intp],
+    path: Path,
+    field: str,
+) -> NDArray[np.int32]:
+    out = np.full(len(ref), -1, dtype=np.int32)
+    has = ref != b""
+    if not has.any():
+        return out
+    pos = np.searchsorted(sorted_tokens, ref[has])
+    pos_c = np.minimum(pos, len(sorted_tokens) - 1)
+    found = sorted_tokens[pos_c] == ref[has]
+    if not found.all():
+        k = int(np.flatnonzero(has)[int(np.argmin(found))])
+        raise SourceFormatError(
+            str(path), tokens[k].decode(), field, f"dangling token {ref[k].decode()!r}: no such sample_annotation"
+        )
+    out[has] = order[pos_c].astype(np.int32)
+    return out
+
+
+def _check_unique_pairs(
+    sample: NDArray[np.int32], instance: NDArray[np.int32], tokens: NDArray[np.bytes_], path: Path
+) -> None:
+    key = sample.astype(np.int64) * (int(instance.max(initial=0)) + 1) + instance
+    order = np.argsort(key, kind="stable")
+    dup = key[order][1:] == key[order][:-1]
+    if dup.any():
+        k = int(order[int(np.argmax(dup)) + 1])
+        raise SourceFormatError(
+            str(path), tokens[k].decode(), "instance_token", "a second annotation of this instance in the same sample"
+        )
+
+
+def _diagnose_annotation(
+    rd: RecordReader,
+    rec: Any,
+    i: int,
+    sample_index: dict[str, int],
+    instance_index: dict[str, int],
+    attribute_index: dict[str, int],
+) -> None:
+    r = rd.obj(rec, i)
+    rd.str_(r, i, "token", allow_empty=False)
+    _ref(sample_index, rd, r, i, "sample_token", "sample")
+    _ref(instance_index, rd, r, i, "instance_token", "instance")
+    for field, n in (("translation", 3), ("size", 3), ("rotation", 4)):
+        rd.floats(r, i, field, n)
+    for tok in rd.str_list(r, i, "attribute_tokens"):
+        if tok not in attribute_index:
+            raise rd.error(r, i, "attribute_tokens", f"dangling token {tok!r}: no such attribute")
+    rd.str_(r, i, "prev")
+    rd.str_(r, i, "next")
+
+
+class AnnotationsUnavailableError(GoalnetError):
+    """The version has no annotations (v1.0-test): labels, pasts and futures cannot be produced."""
+
+    def __init__(self, version_dir: Path) -> None:
+        """Name the version folder whose ``sample_annotation.json`` is empty."""
+        self.version_dir = version_dir
+        super().__init__(
+            f"{version_dir / 'sample_annotation.json'}: record -: field -: no annotations in this version "
+            "(v1.0-test has none); agent pasts, futures and labels are unavailable"
+        )
