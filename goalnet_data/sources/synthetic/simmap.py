@@ -98,10 +98,6 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
         speeds.append(v)
     successors = tuple(tuple(index[s] for s in lane.successors) for lane in net.lanes)
     is_item = np.array([lane.is_connector for lane in net.lanes], dtype=bool)
-    preds: list[list[int]] = [[] for _ in net.lanes]
-    for i, ss in enumerate(successors):
-        for s in ss:
-            preds[s].append(i)
     conflicts: list[set[int]] = [set() for _ in net.lanes]
     by_junction: dict[int, list[int]] = {}
     for i, lane in enumerate(net.lanes):
@@ -116,11 +112,9 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
                 pb = centerlines[b]
                 if np.hypot(*(pa[0] - pb[0])) < 0.5:
                     continue  # a fork from one lane: car following orders them
-                lo = np.minimum(pa.min(0), pb.min(0))
                 if (pa.max(0) < pb.min(0) - 3).any() or (pb.max(0) < pa.min(0) - 3).any():
                     continue
                 d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
-                del lo
                 if d.min() < CONFLICT_DISTANCE_M:
                     conflicts[a].add(b)
                     conflicts[b].add(a)
@@ -157,7 +151,6 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
          and lane.paths[0].segment_length[2] == 0.0 for lane in net.lanes],
         dtype=bool,
     )
-    del preds
     return SimMap(
         network=net,
         centerlines=centerlines,

@@ -79,8 +79,8 @@ class WorldConfig:
     annotation_radius_m: tuple[float, float] = (45.0, 65.0)
     traffic_density: float = 1.0
     noncompliant_share: float = 0.07
-    pedestrians: tuple[int, int] = (4, 18)
-    parking_occupancy: float = 0.55
+    pedestrians: tuple[int, int] = (6, 28)
+    parking_occupancy: float = 0.65
     position_noise_m: float = 0.04
     yaw_noise_rad: float = 0.012
     dropout: float = 0.01
@@ -259,7 +259,7 @@ class _SceneMaker:
             while s < hi:
                 if not (lane == ego_lane and abs(s - ego_s) < 14.0):
                     starts.append((int(lane), s))
-                s += 12.0 + float(rng.exponential(34.0 / density))
+                s += 11.0 + float(rng.exponential(30.0 / density))
         n = 1 + len(starts)
         veh = sample_vehicles(rng, n, ego=True)
         routes = [ego_route]
