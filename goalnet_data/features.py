@@ -41,8 +41,9 @@ class FrameFeatures:
         future_valid: (A, F).
         rollout_xy: (A, R, 2) world kinematic rollout.
         goals: :class:`GoalPaths` (world frame).
-        rollout_ac: (P, R, 2) rollout in each path's frame [along, cross] (the edge feature).
-        future_ac: (P, F, 2) ground-truth future in each path's frame (zeros where invalid).
+        rollout_ac: (P, R, 2) rollout in each path's frame [along, cross] (the edge feature), end segments extended.
+        future_ac: (P, F, 2) ground-truth future in each path's frame (zeros where invalid), end segments
+            extended: equal to the paper's operator inside the path, invertible past its ends.
         labels: :class:`PathLabels`.
         rasters: (P, 8, 80, 4) float32.
         neighbors: :class:`Neighbors`, the closest other actors drawn in the rasters.
@@ -146,8 +147,11 @@ def compute_frame_features(
     r, f = timing.rollout_steps, timing.future_steps
     if n_paths:
         pts = np.concatenate([rollout[goals.actor], fut_xy[goals.actor]], axis=1)  # (P, R + F, 2)
+        # labels use the paper's operator exactly; the path-frame features and targets extend the end segments,
+        # which is the same inside the path and keeps points past its end invertible (fast actors, short paths)
         proj = path_from_world(pts, goals.points, goals.valid)
-        ac = np.stack([proj.along_m, proj.cross_m], axis=-1)
+        ext = path_from_world(pts, goals.points, goals.valid, extend_ends=True)
+        ac = np.stack([ext.along_m, ext.cross_m], axis=-1)
         rollout_ac = ac[:, :r]
         future_ac = np.where(fut_ok[goals.actor][..., None], ac[:, r:], 0.0)
         cross_future = proj.cross_m[:, r:]

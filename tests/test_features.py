@@ -34,13 +34,21 @@ def test_shapes_and_offsets(features) -> None:  # type: ignore[no-untyped-def]
 def test_path_frame_features_are_projections(features) -> None:  # type: ignore[no-untyped-def]
     _, f = features
     g = f.goals
-    fut = path_from_world(f.future_xy[g.actor], g.points, g.valid)
+    fut = path_from_world(f.future_xy[g.actor], g.points, g.valid, extend_ends=True)
     np.testing.assert_allclose(f.future_ac[..., 0], fut.along_m)
     np.testing.assert_allclose(f.future_ac[..., 1], fut.cross_m)
-    roll = path_from_world(f.rollout_xy[g.actor], g.points, g.valid)
+    paper = path_from_world(f.future_xy[g.actor], g.points, g.valid)  # the paper's operator, clamped at the ends
+    sampled_length = (g.valid.sum(axis=1) - 1.0)[:, None] * g.spacing_m  # the last valid sample's along-track
+    inside_path = (paper.along_m > 1e-6) & (paper.along_m < sampled_length - 1e-6)
+    np.testing.assert_allclose(f.future_ac[..., 0][inside_path], paper.along_m[inside_path])
+    np.testing.assert_allclose(f.future_ac[..., 1][inside_path], paper.cross_m[inside_path], atol=1e-9)
+    past_end = fut.along_m > sampled_length + 0.5
+    assert past_end.any()
+    np.testing.assert_allclose(paper.along_m[past_end], np.broadcast_to(sampled_length, past_end.shape)[past_end])
+    roll = path_from_world(f.rollout_xy[g.actor], g.points, g.valid, extend_ends=True)
     np.testing.assert_allclose(f.rollout_ac[..., 1], roll.cross_m)
-    # followed paths: the path frame maps the future back to the world (inside the path)
-    inside = (f.future_ac[..., 0] > 0.5) & (f.future_ac[..., 0] < g.length_m[:, None] - 1.0)
+    # followed paths: the path frame maps the future back to the world, past the path's end too
+    inside = (f.future_ac[..., 0] > 0.5) & f.future_valid[g.actor]
     back = world_from_path(f.future_ac[..., 0], f.future_ac[..., 1], g.points, g.valid)
     sel = inside & f.labels.followed[:, None]
     assert sel.sum() > 100

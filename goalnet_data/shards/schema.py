@@ -107,9 +107,21 @@ COLUMNS: tuple[Column, ...] = (
         ragged(tensor(F32, RASTER_SHAPE)),
         "path rasters (8 channels, 80 along, 4 across; encoding in goalnet_data.raster)",
     ),
-    Column("goal_rollouts_ac", ragged(tensor(F32, (FUTURE_STEPS, 2))), "rollout in each path frame [a, c]"),
-    Column("future_ac", ragged(tensor(F32, (FUTURE_STEPS, 2))), "future in each path frame [a, c] (0 if invalid)"),
-    Column("goal_max_cross_track_m", ragged(F32), "max |cross-track| of the future per path (inf: no future)"),
+    Column(
+        "goal_rollouts_ac",
+        ragged(tensor(F32, (FUTURE_STEPS, 2))),
+        "rollout in each path frame [a, c], the path's end segments extended (the edge feature)",
+    ),
+    Column(
+        "future_ac",
+        ragged(tensor(F32, (FUTURE_STEPS, 2))),
+        "future in each path frame [a, c], end segments extended (0 where invalid): the regression target",
+    ),
+    Column(
+        "goal_max_cross_track_m",
+        ragged(F32),
+        "max |cross-track| of the future per path, paper's operator (App. A.1; inf: no future)",
+    ),
     Column("goal_followed", ragged(pa.bool_()), "auto-label: the actor follows this path (App. A.1)"),
     Column("target_probs", ragged(F32), "target spatial distribution, N goals then the goal-free mode"),
     # selection flags (App. B.1), so filters apply on read
