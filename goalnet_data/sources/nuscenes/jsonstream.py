@@ -146,8 +146,8 @@ def _decode_one(decoder: json.JSONDecoder, buf: _Buffer, path: Path, index: int)
                 raise _malformed(path, index, buf.base + exc.pos, exc.msg) from exc
             ahead = 2 * (len(buf.text) - buf.pos) + buf.chunk_chars  # the record runs past the buffer
             continue
-        if end >= len(buf.text) and not buf.eof:
-            # a bare scalar could be cut by the boundary ("12" of "123"): decode again with more text
+        if end > len(buf.text) - _TAIL_SLACK and not buf.eof:
+            # a bare number could be cut by the boundary ("12" of "123", "1" of "1e-5"): decode again with more text
             ahead = 2 * (len(buf.text) - buf.pos) + buf.chunk_chars
             continue
         buf.pos = end

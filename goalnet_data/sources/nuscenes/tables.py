@@ -16,6 +16,7 @@ duplicate (sample, instance) annotations.
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import logging
 from collections.abc import Iterator, Sequence
@@ -38,7 +39,8 @@ REQUIRED_TABLES = ("scene", "sample", "sample_annotation", "instance", "category
 """Tables that must exist (``sample_annotation`` may be ``[]``, as in v1.0-test)."""
 
 PARKED_ATTRIBUTE = "vehicle.parked"
-_BATCH = 65536
+_BATCH = 8192
+"""Annotations held as Python objects before they are packed into arrays (about 4 MB)."""
 _MAX_ATTRIBUTES = 64
 
 
@@ -306,6 +308,7 @@ class _AnnotationBatches:
         keys = ("token", "sample", "instance", "geom", "attr", "prev", "next")
         self.cols: dict[str, list[Any]] = {k: [] for k in keys}
         self.done: dict[str, list[NDArray[Any]]] = {k: [] for k in self.cols}
+        self.geom = array.array("d")
 
     def flush(self) -> None:
         c = self.cols
@@ -316,7 +319,8 @@ class _AnnotationBatches:
         self.done["next"].append(np.array(c["next"], dtype=np.bytes_))
         self.done["sample"].append(np.array(c["sample"], dtype=np.int32))
         self.done["instance"].append(np.array(c["instance"], dtype=np.int32))
-        self.done["geom"].append(np.array(c["geom"], dtype=np.float64).reshape(-1, 10))
+        self.done["geom"].append(np.frombuffer(self.geom, dtype=np.float64).copy().reshape(-1, 10))
+        self.geom = array.array("d")
         self.done["attr"].append(np.array(c["attr"], dtype=np.uint64))
         for v in c.values():
             v.clear()
@@ -364,7 +368,7 @@ def _load_annotations(
         c["token"].append(tok.encode())
         c["sample"].append(s_i)
         c["instance"].append(n_i)
-        c["geom"].extend(geom)
+        acc.geom.extend(geom)
         c["attr"].append(mask)
         c["prev"].append(prev.encode())
         c["next"].append(nxt.encode())

@@ -4,8 +4,9 @@ Usage (from the devkit virtualenv):
     python devkit_reference.py splits OUT.json
         create_splits_scenes() as JSON (the source of goalnet_data/sources/nuscenes/scene_splits.json).
     python devkit_reference.py reference DATAROOT VERSION OUT.json [--resolution 1.0] [--max-tokens N]
-        for every prediction-split token of the version's mini/train/val splits: PredictHelper past and
-        future (in_agent_frame=False, 2 s and 6 s); for every map of the version: discretize_lanes of all lanes
+        the 5 prediction splits (get_prediction_challenge_split); for every split token whose sample is in the
+        version and every annotation of the first scene: PredictHelper past and future (in_agent_frame=False,
+        2 s, 6 s and 20 s); for every map of the version: discretize_lanes of all lanes
         and lane connectors at the resolution, and the connectivity outgoing lists.
 
 Floats are written with repr precision (json does), so the comparison can be exact.
@@ -38,17 +39,16 @@ def _reference(dataroot: str, version: str, resolution: float, max_tokens: int) 
     nusc = NuScenes(version=version, dataroot=dataroot, verbose=False)
     helper = PredictHelper(nusc)
     present = {s["name"] for s in nusc.scene}
-    splits = ["mini_train", "mini_val"] if version == "v1.0-mini" else ["train", "train_val", "val"]
+    sample_tokens = {s["token"] for s in nusc.sample}
     out: dict[str, Any] = {"splits": {}, "agents": [], "maps": {}}
-    for split in splits:
+    for split in ("mini_train", "mini_val", "train", "train_val", "val"):
         out["splits"][split] = get_prediction_challenge_split(split, dataroot=dataroot)
-    tokens = [t for split in splits for t in out["splits"][split]]
+    tokens = [t for split in out["splits"].values() for t in split if t.split("_")[1] in sample_tokens]
     # past/future for the listed tokens, plus every annotation of one scene (covers scene ends and gaps)
     for tok in tokens[:max_tokens]:
         inst, sample = tok.split("_")
         out["agents"].append(_agent(helper, inst, sample))
-    scene = nusc.scene[0]
-    sample_tok = scene["first_sample_token"]
+    sample_tok = nusc.scene[0]["first_sample_token"]
     while sample_tok:
         sample = nusc.get("sample", sample_tok)
         for ann_tok in sample["anns"]:

@@ -1,0 +1,130 @@
+"""The streaming JSON list reader: equality with json.load at every chunk size, errors, bounded memory."""
+
+from __future__ import annotations
+
+import json
+import tracemalloc
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from goalnet_data.errors import SourceFormatError
+from goalnet_data.sources.nuscenes.jsonstream import iter_json_list, load_json
+from goalnet_data.sources.nuscenes.tables import _load_annotations
+
+RECORDS = [
+    {"token": f"t{i}", "xy": [1.5 * i, -2e-7, 3], "s": 'a"b\\c\u00e9\u4e2d' * i, "n": 123456789, "b": i % 2 == 0}
+    for i in range(60)
+]
+
+
+@pytest.mark.parametrize("indent", [None, 1])
+@pytest.mark.parametrize("chunk", [1, 2, 3, 5, 7, 11, 64, 333, 1 << 20])
+def test_equals_json_load_at_every_chunk_size(tmp_path: Path, chunk: int, indent: int | None) -> None:
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(RECORDS, indent=indent, ensure_ascii=False), encoding="utf-8")
+    assert list(iter_json_list(path, chunk)) == RECORDS
+
+
+def test_chunk_boundary_inside_a_record_and_inside_a_number(tmp_path: Path) -> None:
+    path = tmp_path / "t.json"
+    text = '[{"token": "abc", "x": 1234567.875}, 42, 1e-5, "s", null, true]'
+    path.write_text(text)
+    expected = json.loads(text)
+    for chunk in range(1, len(text) + 2):  # every cut position falls inside some record
+        assert list(iter_json_list(path, chunk)) == expected, chunk
+
+
+def test_a_record_larger_than_the_chunk(tmp_path: Path) -> None:
+    path = tmp_path / "t.json"
+    big = [{"token": "x" * 10_000, "v": list(range(2000))}, {"token": "y"}]
+    path.write_text(json.dumps(big))
+    assert list(iter_json_list(path, 16)) == big
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.dictionaries(
+            st.text(max_size=5),
+            st.one_of(st.integers(), st.floats(allow_nan=False), st.text(max_size=8), st.lists(st.integers())),
+        ),
+        max_size=8,
+    ),
+    st.integers(1, 40),
+)
+def test_property_equals_json_loads(tmp_path_factory: pytest.TempPathFactory, value: list[object], chunk: int) -> None:
+    path = tmp_path_factory.mktemp("j") / "t.json"
+    path.write_text(json.dumps(value))
+    assert list(iter_json_list(path, chunk)) == value
+
+
+@pytest.mark.parametrize(
+    ("text", "record", "problem"),
+    [
+        ('[{"a": 1}, {"a": }]', "#1", "malformed JSON"),
+        ('[{"a": 1} {"a": 2}]', "#1", "expected ',' or ']'"),
+        ('[{"a": 1}', "#1", "expected ',' or ']'"),
+        ('[{"a": "unterminated}]', "#0", "Unterminated string"),
+        ("[1, 2] x", "#2", "extra data"),
+        ('{"a": 1}', "-", "expected a JSON list"),
+        ("", "-", "expected a JSON list, found an empty file"),
+    ],
+)
+@pytest.mark.parametrize("chunk", [1, 4, 1 << 20])
+def test_malformed_json_names_the_record(tmp_path: Path, text: str, record: str, problem: str, chunk: int) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(SourceFormatError) as info:
+        list(iter_json_list(path, chunk))
+    assert info.value.path == str(path)
+    assert info.value.record == record
+    assert problem in info.value.problem
+
+
+def test_missing_file_and_bad_arguments(tmp_path: Path) -> None:
+    with pytest.raises(SourceFormatError, match="cannot open"):
+        list(iter_json_list(tmp_path / "nope.json"))
+    with pytest.raises(ValueError, match="chunk_chars"):
+        list(iter_json_list(tmp_path / "nope.json", 0))
+    (tmp_path / "m.json").write_text('{"a": ')
+    with pytest.raises(SourceFormatError, match="malformed JSON at line 1"):
+        load_json(tmp_path / "m.json")
+
+
+def _annotation_file(path: Path, n: int) -> None:
+    with path.open("w") as fh:
+        fh.write("[\n")
+        for i in range(n):
+            rec = {
+                "token": f"{i:032x}", "sample_token": f"s{i // 300}", "instance_token": f"i{i % 300}",
+                "visibility_token": "4", "attribute_tokens": ["a0"], "translation": [400.0 + i * 0.001, 1100.5, 1.0],
+                "size": [1.9, 4.5, 1.6], "rotation": [0.98, 0.0, 0.0, -0.18], "num_lidar_pts": 5,
+                "num_radar_pts": 0, "prev": f"{i - 1:032x}" if i else "", "next": f"{i + 1:032x}" if i + 1 < n else "",
+            }  # fmt: skip
+            fh.write(json.dumps(rec, indent=1) + (",\n" if i + 1 < n else "\n"))
+        fh.write("]\n")
+
+
+def test_streaming_peak_memory_is_a_fraction_of_json_load(tmp_path: Path) -> None:
+    path = tmp_path / "sample_annotation.json"
+    n = 20_000
+    _annotation_file(path, n)
+    size = path.stat().st_size
+    samples = {f"s{k}": k for k in range(n // 300 + 1)}
+    instances = {f"i{k}": k for k in range(300)}
+    tracemalloc.start()
+    table = _load_annotations(path, 1 << 16, samples, instances, {"a0": 0})
+    _, stream_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    tracemalloc.start()
+    with path.open() as fh:
+        loaded = json.load(fh)
+    _, load_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert len(table) == len(loaded) == n
+    assert table.next[0] == 1 and table.prev[0] == -1
+    assert stream_peak < 0.8 * size, (stream_peak, size)
+    assert stream_peak < 0.15 * load_peak, (stream_peak, load_peak)
