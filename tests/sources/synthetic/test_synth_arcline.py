@@ -70,7 +70,9 @@ def test_bad_arcline_records_raise(record: dict, error: str) -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(coord, coord, angle, coord, coord, angle, st.sampled_from([3.0, 6.0, 15.0]))
-def test_dubins_reaches_the_goal_pose(x0: float, y0: float, a0: float, x1: float, y1: float, a1: float, r: float) -> None:
+def test_dubins_reaches_the_goal_pose(
+    x0: float, y0: float, a0: float, x1: float, y1: float, a1: float, r: float
+) -> None:
     assume(math.hypot(x1 - x0, y1 - y0) > 0.01)
     p = dubins((x0, y0, a0), (x1, y1, a1), r)
     assert p is not None

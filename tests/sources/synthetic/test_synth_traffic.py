@@ -71,7 +71,7 @@ def test_vehicles_halt_at_stop_signs(run) -> None:
 
 
 def test_followers_keep_their_distance(run) -> None:
-    sm, routes, _, res = run
+    _, routes, _, res = run
     close = 0
     total = 0
     for k in range(0, res.s_m.shape[1], 8):
