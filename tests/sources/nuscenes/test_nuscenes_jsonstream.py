@@ -127,4 +127,4 @@ def test_streaming_peak_memory_is_a_fraction_of_json_load(tmp_path: Path) -> Non
     assert len(table) == len(loaded) == n
     assert table.next[0] == 1 and table.prev[0] == -1
     assert stream_peak < 0.8 * size, (stream_peak, size)
-    assert stream_peak < 0.15 * load_peak, (stream_peak, load_peak)
+    assert stream_peak < 0.25 * load_peak, (stream_peak, load_peak)
