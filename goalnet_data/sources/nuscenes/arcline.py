@@ -264,8 +264,9 @@ def lane_centerline(paths: Sequence[ArclinePath], resolution_m: float) -> NDArra
     Each path gets ``ceil(L / resolution_m) + 1`` evenly spaced points (spacing ``h <= resolution_m``),
     evaluated with :func:`sample_path`; the first point of every path after the first is dropped (it
     repeats the previous path's end). For a chord of length ``h`` on an arc of radius ``R`` the polyline
-    is at most the sagitta ``h^2 / (8 R)`` from the arc and shorter by ``h^3 / (24 R^2)`` per chord:
-    at 0.25 m and R >= 8 m that is < 1 mm off the arc and < 1.3 mm of length lost per 80 m.
+    is at most the sagitta ``R (1 - cos(h / 2R)) <= h^2 / (8 R)`` from the arc and shorter by about
+    ``h^3 / (24 R^2)`` per chord: at 0.25 m and R >= 8 m that is < 1 mm off the arc and < 3.3 mm of
+    length lost over 80 m of such a curve (none on straights).
 
     Args:
         paths: the lane's arcline paths, in order.

@@ -6,7 +6,8 @@ What is read, and the rules used:
   record token as id. Its centerline comes from its ``arcline_path_3`` entry (:mod:`.arcline`): each path
   is sampled at ``ceil(L / resolution_m) + 1`` evenly spaced points (the devkit's ``discretize`` rule,
   spacing ``h <= resolution_m``, default 0.25 m) and junction duplicates are dropped. The chord error is
-  bounded by the sagitta ``h^2 / (8 R)``: < 1 mm for R >= 8 m at 0.25 m. For exactly spaced points use
+  bounded by the sagitta ``h^2 / (8 R)``: < 1 mm for R >= 8 m at 0.25 m (the polyline is also about
+  ``h^3 / (24 R^2)`` shorter per chord: 0.4 mm on a 90-degree, 10 m-radius turn). For exactly spaced points use
   :attr:`MapData.arclines` with :func:`.arcline.sample_lane`.
 - **Successors**: ``connectivity[token]["outgoing"]``; tokens naming no lane are tolerated and counted by
   :meth:`LaneGraph.from_specs`. A lane missing from ``connectivity`` has no successors.
