@@ -1,0 +1,276 @@
+"""Read an MCAP log per the input contract: channels, tracked-object snapshots, transforms, lane map, lights.
+
+Reading goes through the ``mcap`` library. Protobuf messages are decoded with ``mcap-protobuf-support``'s
+decoder factory, which builds message classes from the ``FileDescriptorSet`` stored in each schema record:
+no generated code, the schemas come from the file itself. JSON channels (``goalnet.*``) are parsed with
+:mod:`json`.
+
+- **Files with a summary and chunk indexes** are read through the index (``SeekingReader``): only the chunks
+  that hold the wanted channels in the wanted time range are decompressed, one at a time.
+- **Files without a summary or index** (streamed recordings, ``use_summary=False`` writers) are read linearly
+  record by record (``StreamReader``); chunks are decompressed one at a time.
+
+Either way messages are visited in file order (never sorted in memory), so memory is bounded by one chunk plus
+the compact arrays of what is kept. Chunk and data-section CRCs are checked. Compression: zstd, lz4, none.
+
+Channels outside the contract, and contract schemas in another encoding (ROS 1, ROS 2 CDR, flatbuffer, ...),
+are skipped and listed in the ingest report; they are never fatal. A file that is not MCAP, truncated or
+corrupt raises :class:`~goalnet_data.errors.SourceFormatError` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import logging
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from goalnet_data.errors import SourceFormatError
+from goalnet_data.sources.mcap import contract as C
+from goalnet_data.sources.mcap.collect import Collector, Snapshots, Transforms
+from goalnet_data.sources.mcap.probe import (
+    ChannelInfo,
+    LogProbe,
+    Role,
+    channel_role,
+    format_error,
+    linear_records,
+    mcap_errors,
+    open_log,
+    probe_log,
+)
+
+logger = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class LogContents:
+    """What :func:`read_log` kept of one log (or of one time window of it).
+
+    Attributes:
+        probe: the log's :class:`LogProbe`.
+        snapshots: tracked-object entities.
+        transforms: frame transforms.
+        lane_map: the first ``goalnet.LaneMap`` message (parsed JSON) or None.
+        lane_map_topic: its topic ("" if none).
+        light_states: ``(log_time_ns, light id, state name)`` of every light-state report before the window end.
+        used: role -> channels read for it.
+        skipped: ``(channel, reason)`` of every channel not read.
+        counters: message and entity counts (decoded, outside the window, without cubes, ...).
+    """
+
+    probe: LogProbe
+    snapshots: Snapshots
+    transforms: Transforms
+    lane_map: dict[str, Any] | None
+    lane_map_topic: str
+    light_states: tuple[tuple[int, str, str], ...]
+    used: dict[str, tuple[ChannelInfo, ...]]
+    skipped: tuple[tuple[ChannelInfo, str], ...]
+    counters: dict[str, int]
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeWindow:
+    """Which messages to keep, log times in ns (``None``: unbounded).
+
+    Attributes:
+        objects: [start, end) of the snapshots kept.
+        transforms: [start, end) of the transforms kept (a margin around ``objects`` for interpolation).
+    """
+
+    objects: tuple[int | None, int | None] = (None, None)
+    transforms: tuple[int | None, int | None] = (None, None)
+
+
+def _inside(t: int, rng: tuple[int | None, int | None]) -> bool:
+    lo, hi = rng
+    return (lo is None or t >= lo) and (hi is None or t < hi)
+
+
+def read_log(
+    path: str | Path,
+    objects_topic: str = C.DEFAULT_OBJECTS_TOPIC,
+    window: TimeWindow | None = None,
+    probe: LogProbe | None = None,
+) -> LogContents:
+    """Read the contract's channels of one log (see the module docstring).
+
+    Args:
+        path: the MCAP file.
+        objects_topic: the tracked-object topic.
+        window: time window; light states are kept up to its end, the lane map wherever it is.
+        probe: the log's probe when already known.
+
+    Returns:
+        :class:`LogContents`.
+
+    Raises:
+        SourceFormatError: not an MCAP file, truncated, corrupt, or a contract message that cannot be decoded.
+    """
+    p = str(path)
+    win = window or TimeWindow()
+    probe = probe or probe_log(p)
+    roles: dict[str, list[ChannelInfo]] = {}
+    skipped: list[tuple[ChannelInfo, str]] = []
+    wanted_topics: set[str] = set()
+    for ch in probe.channels:
+        role, reason = channel_role(ch, objects_topic)
+        if role is None:
+            skipped.append((ch, reason))
+        else:
+            roles.setdefault(role, []).append(ch)
+            wanted_topics.add(ch.topic)
+    col = Collector()
+    lane_map: dict[str, Any] | None = None
+    lane_topic = ""
+    lights: list[tuple[int, str, str]] = []
+    light_end = win.objects[1]
+    from mcap_protobuf.decoder import DecoderFactory
+
+    factory = DecoderFactory()
+    decoders: dict[int, Callable[[bytes], Any] | None] = {}
+    role_of: dict[int, str | None] = {}
+    map_topics = {ch.topic for ch in roles.get(Role.LANE_MAP, [])}
+    n = 0
+    with open_log(p) as fh:
+        try:
+            for schema, channel, message in _iter_messages(p, fh, probe, wanted_topics, map_topics, win):
+                n += 1
+                name = schema.name if schema is not None else ""
+                role = role_of.get(channel.id, "?")
+                if role == "?":
+                    senc = schema.encoding if schema else ""
+                    info = ChannelInfo(channel.topic, name, senc, channel.message_encoding, 0)
+                    role = role_of[channel.id] = channel_role(info, objects_topic)[0]
+                t = int(message.log_time)
+                if role == Role.OBJECTS:
+                    if not _inside(t, win.objects):
+                        continue
+                    col.scene_update(_decode(p, factory, decoders, schema, channel, message), t)
+                    col.counters["snapshots"] += 1
+                elif role == Role.TF:
+                    if not _inside(t, win.transforms):
+                        continue
+                    tf = _decode(p, factory, decoders, schema, channel, message)
+                    for one in tf.transforms if name == C.FRAME_TRANSFORMS_SCHEMA else (tf,):
+                        col.frame_transform(one, t)
+                    col.counters["transform_messages"] += 1
+                elif role == Role.LANE_MAP:
+                    if lane_map is None:
+                        lane_map = _json(p, channel.topic, message)
+                        lane_topic = channel.topic
+                    else:
+                        col.counters["extra_lane_map_messages"] += 1
+                elif role == Role.LIGHT_STATES and (light_end is None or t < light_end):
+                    lights.extend(_light_states(p, channel.topic, t, _json(p, channel.topic, message)))
+                    col.counters["light_state_messages"] += 1
+        except SourceFormatError:
+            raise
+        except mcap_errors() as exc:
+            raise format_error(p, f"record after message {n}", exc) from exc
+    col.counters["messages_read"] = n
+    return LogContents(
+        probe=probe,
+        snapshots=col.snapshots(),
+        transforms=col.transforms(),
+        lane_map=lane_map,
+        lane_map_topic=lane_topic,
+        light_states=tuple(lights),
+        used={k: tuple(v) for k, v in roles.items()},
+        skipped=tuple(skipped),
+        counters=dict(col.counters),
+    )
+
+
+def _iter_messages(
+    path: str, fh: io.BufferedReader, probe: LogProbe, topics: set[str], map_topics: set[str], win: TimeWindow
+) -> Iterator[tuple[Any, Any, Any]]:
+    """(schema, channel, message) of the wanted topics, in file order.
+
+    Through the index, the lane-map topics are read first without a time range, then the other topics over the
+    union of the window's ranges (only the chunks that overlap it are read).
+    """
+    if not topics:
+        return
+    if probe.has_index:
+        from mcap.reader import SeekingReader
+
+        reader = SeekingReader(fh, validate_crcs=True)
+        if map_topics:
+            yield from reader.iter_messages(topics=sorted(map_topics), log_time_order=False)
+        rest = sorted(topics - map_topics)
+        if not rest:
+            return
+        starts = [win.objects[0], win.transforms[0]]
+        ends = [win.objects[1], win.transforms[1]]
+        start = None if None in starts else min(s for s in starts if s is not None)
+        end = None if None in ends else max(e for e in ends if e is not None)
+        yield from reader.iter_messages(topics=rest, start_time=start, end_time=end, log_time_order=False)
+        return
+    from mcap.records import Channel, Message, Schema
+
+    schemas: dict[int, Any] = {}
+    channels: dict[int, Any] = {}
+    for rec in linear_records(path, fh):
+        if isinstance(rec, Message):
+            ch = channels.get(rec.channel_id)
+            if ch is not None and ch.topic in topics:
+                yield schemas.get(ch.schema_id), ch, rec
+        elif isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+
+
+def _decode(
+    path: str,
+    factory: Any,
+    decoders: dict[int, Callable[[bytes], Any] | None],
+    schema: Any,
+    channel: Any,
+    message: Any,
+) -> Any:
+    if channel.id not in decoders:
+        try:
+            decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+        except Exception as exc:
+            raise SourceFormatError(
+                path, f"schema {schema.name if schema else '-'}", "data", f"bad protobuf FileDescriptorSet ({exc})"
+            ) from exc
+    decode = decoders[channel.id]
+    if decode is None:  # pragma: no cover - roles only admit protobuf channels
+        raise SourceFormatError(path, f"channel {channel.topic}", "message_encoding", "no decoder")
+    try:
+        return decode(message.data)
+    except Exception as exc:
+        raise SourceFormatError(
+            path, f"message at log_time {message.log_time} on {channel.topic}", "data", f"cannot decode ({exc})"
+        ) from exc
+
+
+def _json(path: str, topic: str, message: Any) -> Any:
+    try:
+        return json.loads(message.data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SourceFormatError(
+            path, f"message at log_time {message.log_time} on {topic}", "data", f"bad JSON ({exc})"
+        ) from exc
+
+
+def _light_states(path: str, topic: str, t: int, obj: Any) -> list[tuple[int, str, str]]:
+    record = f"message at log_time {t} on {topic}"
+    if not isinstance(obj, dict) or not isinstance(obj.get("states"), list):
+        raise SourceFormatError(path, record, "states", "expected an object with a 'states' array")
+    out = []
+    for i, s in enumerate(obj["states"]):
+        if not isinstance(s, dict) or not isinstance(s.get("id"), str):
+            raise SourceFormatError(path, record, f"states[{i}].id", "expected a string")
+        state = s.get("state")
+        if state not in C.LIGHT_STATES:
+            raise SourceFormatError(path, record, f"states[{i}].state", f"expected one of {list(C.LIGHT_STATES)}")
+        out.append((t, s["id"], str(state)))
+    return out
