@@ -128,6 +128,9 @@ def check_usable(probe: LogProbe, config: McapConfig) -> None:
     roles = [r for r, _ in reasons]
     if Role.OBJECTS not in roles:
         found = "; ".join(ch.label() for ch in probe.channels) or "no channels"
+        others = [ch.topic for ch in probe.channels if ch.schema_name == C.SCENE_UPDATE_SCHEMA]
+        if others:
+            found = f"{C.SCENE_UPDATE_SCHEMA} on {', '.join(others)} (pass --objects-topic); all channels: {found}"
         raise SourceFormatError(
             probe.path, "log", "tracked objects",
             f"no tracked-object channel ({C.SCENE_UPDATE_SCHEMA}, protobuf, on {config.objects_topic}); "

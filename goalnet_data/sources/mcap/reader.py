@@ -21,6 +21,7 @@ corrupt raises :class:`~goalnet_data.errors.SourceFormatError` with a one-line m
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import io
 import json
 import logging
@@ -209,7 +210,13 @@ def _iter_messages(
         ends = [win.objects[1], win.transforms[1]]
         start = None if None in starts else min(s for s in starts if s is not None)
         end = None if None in ends else max(e for e in ends if e is not None)
-        yield from reader.iter_messages(topics=rest, start_time=start, end_time=end, log_time_order=False)
+        params = inspect.signature(reader.iter_messages).parameters
+        rng: dict[str, Any] = (
+            {"starting_at": start, "ending_before": end}
+            if "starting_at" in params
+            else {"start_time": start, "end_time": end}
+        )
+        yield from reader.iter_messages(topics=rest, log_time_order=False, **rng)
         return
     from mcap.records import Channel, Message, Schema
 
