@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -220,3 +221,120 @@ def pedestrians(
 def merge_static(parts: list[StaticAgents], n_t: int) -> StaticAgents:
     """Concatenate groups of static agents."""
     return _concat(parts, n_t)
+
+
+@dataclasses.dataclass(frozen=True)
+class Crossers:
+    """Pedestrians crossing the road on ped crossings, struct-of-arrays (C,).
+
+    A crosser waits at the kerb, walks straight across from ``start_xy`` to ``end_xy`` from ``start_s`` on at
+    ``speed_mps`` and then stands on the far side. At signalised junctions it crosses while the traffic of the
+    crossed approach has red; elsewhere vehicles yield to it.
+
+    Attributes:
+        crossing: index into :attr:`RoadNetwork.crossings`.
+        start_xy, end_xy: (C, 2) kerb points.
+        start_s: simulation time at which it steps onto the road.
+        speed_mps: walking speed.
+        length_m, width_m, height_m: sizes.
+    """
+
+    crossing: NDArray[np.int64]
+    start_xy: Array
+    end_xy: Array
+    start_s: Array
+    speed_mps: Array
+    length_m: Array
+    width_m: Array
+    height_m: Array
+
+    @property
+    def end_s(self) -> Array:
+        """Time at which each crosser reaches the far kerb."""
+        out: Array = self.start_s + np.hypot(*(self.end_xy - self.start_xy).T) / self.speed_mps
+        return out
+
+    def busy(self, num_crossings: int, times_s: Array, lead_s: float = 1.0) -> NDArray[np.bool_]:
+        """(num_crossings, T) bool: someone is on (or about to step onto) the crossing at ``times_s``."""
+        out = np.zeros((num_crossings, len(times_s)), dtype=bool)
+        for c, t0, t1 in zip(self.crossing, self.start_s, self.end_s, strict=True):
+            out[int(c)] |= (times_s >= t0 - lead_s) & (times_s <= t1)
+        return out
+
+    def at(self, times_s: Array) -> StaticAgents:
+        """Their boxes at ``times_s`` (T,) as :class:`StaticAgents` (never parked)."""
+        n = len(self.crossing)
+        dist = np.hypot(*(self.end_xy - self.start_xy).T)
+        u = np.clip((times_s[None, :] - self.start_s[:, None]) * self.speed_mps[:, None] / dist[:, None], 0.0, 1.0)
+        d = self.end_xy - self.start_xy
+        x = self.start_xy[:, 0:1] + u * d[:, 0:1]
+        y = self.start_xy[:, 1:2] + u * d[:, 1:2]
+        yaw = np.repeat(np.arctan2(d[:, 1], d[:, 0])[:, None], len(times_s), axis=1)
+        moving = (u > 0.0) & (u < 1.0)
+        return StaticAgents(
+            category=np.full(n, "human.pedestrian.adult").astype(np.str_),
+            x=x,
+            y=y,
+            yaw=yaw,
+            length_m=self.length_m,
+            width_m=self.width_m,
+            height_m=self.height_m,
+            moving=moving,
+            parked=np.zeros(n, dtype=bool),
+        )
+
+
+def crossing_pedestrians(
+    rng: np.random.Generator,
+    net: RoadNetwork,
+    center: Array,
+    radius_m: float,
+    count: int,
+    duration_s: float,
+    red_for: Callable[[int, float, float], bool],
+) -> Crossers:
+    """Up to ``count`` pedestrians crossing on ped crossings within ``radius_m`` of ``center``.
+
+    Args:
+        rng: random source.
+        net: the map.
+        center: (2,) where the scene is.
+        radius_m: how far from ``center`` crossings are used.
+        count: how many crossers to try to place.
+        duration_s: the simulated time span (crossings start within it).
+        red_for: ``red_for(crossing, t0_s, t1_s)``: whether the traffic crossing that crossing has red for
+            the whole of ``[t0_s, t1_s]`` (always True where there is no signal).
+    """
+    centers = np.array([c.polygon.mean(axis=0) for c in net.crossings]).reshape(-1, 2)
+    near = np.flatnonzero(np.hypot(*(centers - center).T) < radius_m) if len(centers) else np.zeros(0, np.int64)
+    rows: list[tuple[int, Array, Array, float, float]] = []
+    for _ in range(count if len(near) else 0):
+        c = int(near[int(rng.integers(len(near)))])
+        poly = net.crossings[c].polygon
+        across = poly[3] - poly[0]
+        width = float(np.hypot(*across))
+        direction = across / width
+        along = (poly[1] - poly[0]) / float(np.hypot(*(poly[1] - poly[0])))
+        mid = centers[c] + float(rng.uniform(-0.8, 0.8)) * along
+        start = mid - (width / 2 + 0.8) * direction
+        end = mid + (width / 2 + 0.8) * direction
+        if rng.random() < 0.5:
+            start, end = end, start
+        speed = float(rng.uniform(1.1, 1.6))
+        span = (width + 1.6) / speed
+        for _ in range(12):
+            t0 = float(rng.uniform(2.0, max(duration_s - 4.0, 2.5)))
+            if red_for(c, t0 - 1.0, t0 + span):
+                rows.append((c, start, end, t0, speed))
+                break
+    k = len(rows)
+    return Crossers(
+        crossing=np.array([r[0] for r in rows], dtype=np.int64),
+        start_xy=np.array([r[1] for r in rows], dtype=np.float64).reshape(k, 2),
+        end_xy=np.array([r[2] for r in rows], dtype=np.float64).reshape(k, 2),
+        start_s=np.array([r[3] for r in rows], dtype=np.float64),
+        speed_mps=np.array([r[4] for r in rows], dtype=np.float64),
+        length_m=rng.uniform(0.5, 0.9, k),
+        width_m=rng.uniform(0.5, 0.8, k),
+        height_m=rng.uniform(1.5, 1.95, k),
+    )

@@ -156,6 +156,7 @@ class _Builder:
         self.sidewalks: list[Array] = []
         self.spots: list[tuple[float, float, float]] = []
         self.spot_in_carpark: list[bool] = []
+        self.spot_road: list[int] = []
         self.approaches: dict[int, list[_Approach]] = {i: [] for i in range(len(nodes))}
         self.incident: dict[int, list[tuple[int, int, float]]] = {i: [] for i in range(len(nodes))}
         self.road_ids: list[str] = []
@@ -279,7 +280,7 @@ class _Builder:
             edges = (np.stack([inner[0], outer[0]]), np.stack([inner[-1], outer[-1]]))
             blocks.append((self.tok("road_block"), poly, edges[0], edges[1]))
             if r.parking:
-                self._parking(side_dense, -(r.median_m / 2 + n * LANE_WIDTH_M + PARKING_WIDTH_M / 2), pocket_ok)
+                self._parking(ri, side_dense, -(r.median_m / 2 + n * LANE_WIDTH_M + PARKING_WIDTH_M / 2), pocket_ok)
         left = offset_polyline(dense, hw)
         right = offset_polyline(dense, -hw)
         divider = dense[:, :2] if r.median_m == 0 else offset_polyline(dense, r.median_m / 2)
@@ -305,6 +306,7 @@ class _Builder:
                     py = c[1] + j * 2.7 * math.sin(yaw) + row * math.cos(yaw)
                     self.spots.append((px, py, principal_value(yaw + math.pi / 2)))
                     self.spot_in_carpark.append(True)
+                    self.spot_road.append(ri)
 
     @staticmethod
     def _reverse(dense: Array) -> Array:
@@ -336,7 +338,7 @@ class _Builder:
             _Approach(ri, direction, incoming or [], pocket, outgoing or [], angle, hw, r.arterial)
         )
 
-    def _parking(self, dense: Array, off: float, pocket: bool) -> None:
+    def _parking(self, ri: int, dense: Array, off: float, pocket: bool) -> None:
         line = offset_polyline(dense, off)
         seg = np.hypot(*np.diff(line, axis=0).T)
         cum = np.concatenate([[0.0], np.cumsum(seg)])
@@ -347,6 +349,7 @@ class _Builder:
             yaw = float(dense[k, 2])
             self.spots.append((float(x), float(y), yaw))
             self.spot_in_carpark.append(False)
+            self.spot_road.append(ri)
 
     def _midblock(self, ri: int, ref: list[Piece], length: float, hw: float, r: RoadDef) -> None:
         x, y, yaw = _pose_on(ref, length / 2)
@@ -651,6 +654,7 @@ class _Builder:
             sidewalks=tuple(self.sidewalks),
             parking_spots=spots,
             parking_in_carpark=np.asarray(self.spot_in_carpark, dtype=bool),
+            parking_road=np.asarray(self.spot_road, dtype=np.int64),
         )
 
 

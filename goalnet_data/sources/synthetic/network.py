@@ -258,6 +258,7 @@ class RoadNetwork:
         sidewalks: walking paths (D, 2) along road edges, for pedestrians.
         parking_spots: (P, 3) ``[x, y, yaw]`` of parking places (roadside and car parks).
         parking_in_carpark: (P,) bool, the spot is in a car park.
+        parking_road: (P,) int64, the road the spot lies along.
     """
 
     map_name: str
@@ -275,6 +276,7 @@ class RoadNetwork:
     sidewalks: tuple[Array, ...]
     parking_spots: Array
     parking_in_carpark: NDArray[np.bool_]
+    parking_road: NDArray[np.int64]
 
     def lane_specs(self, resolution_m: float = CENTERLINE_RESOLUTION_M) -> list[LaneSpec]:
         """The lanes as :class:`LaneSpec` records, centerlines from the arcline paths (:meth:`MapLane.centerline`)."""

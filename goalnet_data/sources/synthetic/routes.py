@@ -14,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.sources.synthetic.arcline import connect, poses_array
+from goalnet_data.sources.synthetic.network import RoadNetwork
+from goalnet_data.sources.synthetic.polygons import point_in_polygon
 from goalnet_data.sources.synthetic.simmap import SimMap, turn_weight
 
 Array = NDArray[np.float64]
@@ -191,18 +193,23 @@ def make_noncompliant(sm: SimMap, rng: np.random.Generator, route: Route, at_m: 
     p0, p1 = route.xy[i], route.xy[i + 1]
     yaw = math.atan2(p1[1] - p0[1], p1[0] - p0[0])
     start = (float(p0[0]), float(p0[1]), yaw)
-    kinds = ["shoulder", "u_turn", "car_park"]
-    kind = kinds[int(rng.choice(3, p=[0.5, 0.3, 0.2]))]
     target = None
-    if kind == "car_park" and len(sm.network.parking_spots):
-        spots = sm.network.parking_spots[sm.network.parking_in_carpark]
-        if len(spots):
-            d = np.hypot(*(spots[:, :2] - p0).T)
-            j = int(np.argmin(d))
-            if 15.0 < d[j] < 60.0:
-                target = (float(spots[j, 0]), float(spots[j, 1]), float(spots[j, 2]))
-        if target is None:
-            kind = "shoulder"
+    road = sm.network.lanes[lane].road
+    mine = sm.network.parking_in_carpark & (sm.network.parking_road == road)
+    spots = sm.network.parking_spots[mine]
+    if len(spots) and road >= 0:
+        d = np.hypot(*(spots[:, :2] - p0).T)
+        ahead = (spots[:, 0] - p0[0]) * math.cos(yaw) + (spots[:, 1] - p0[1]) * math.sin(yaw)
+        d = np.where(ahead > 8.0, d, np.inf)
+        j = int(np.argmin(d))
+        if 12.0 < d[j] < 50.0:
+            target = (float(spots[j, 0]), float(spots[j, 1]), float(spots[j, 2]))
+    if target is not None:
+        kind = ["car_park", "u_turn", "shoulder"][int(rng.choice(3, p=[0.6, 0.15, 0.25]))]
+    else:
+        kind = ["u_turn", "shoulder"][int(rng.choice(2, p=[0.35, 0.65]))]
+    if kind != "car_park":
+        target = None
     if kind == "u_turn":
         opp = int(sm.opposite[lane]) if lane >= 0 else -1
         if opp < 0 or sm.is_item[lane]:
@@ -255,3 +262,25 @@ def make_noncompliant(sm: SimMap, rng: np.random.Generator, route: Route, at_m: 
                 nxt_lane, s_from = int(succ[int(rng.integers(len(succ)))]), 0.0
             stop = False
     return _densify(sm, xy, lab, sl, stop_at_end=stop, compliant=False, maneuver=kind)
+
+
+def crossing_gates(net: RoadNetwork, routes: list[Route], crossings: list[int]) -> list[list[tuple[float, float, int]]]:
+    """Where each route runs over the given ped crossings.
+
+    Returns:
+        Per route, ``(s_enter, s_leave, crossing)`` (route arc lengths) in route order.
+    """
+    out: list[list[tuple[float, float, int]]] = [[] for _ in routes]
+    for c in crossings:
+        poly = net.crossings[c].polygon
+        lo, hi = poly.min(axis=0) - 0.5, poly.max(axis=0) + 0.5
+        for i, r in enumerate(routes):
+            box = np.flatnonzero(((r.xy >= lo) & (r.xy <= hi)).all(axis=1))
+            if not len(box):
+                continue
+            inside = box[point_in_polygon(r.xy[box], poly)]
+            if len(inside):
+                out[i].append((float(inside[0]) * ROUTE_STEP_M, float(inside[-1]) * ROUTE_STEP_M, c))
+    for g in out:
+        g.sort()
+    return out

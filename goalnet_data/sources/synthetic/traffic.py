@@ -47,6 +47,7 @@ class Drivers:
         headway_s: IDM time headway T.
         min_gap_m: IDM jam distance s0.
         max_speed_mps: the vehicle's own top speed (cyclists).
+        keeps_right: rides at the right edge of the lane (cyclists): others pass it instead of following it.
     """
 
     length_m: Array
@@ -56,6 +57,7 @@ class Drivers:
     headway_s: Array
     min_gap_m: Array
     max_speed_mps: Array
+    keeps_right: NDArray[np.bool_] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +95,8 @@ def simulate(
     t0_abs_s: float,
     duration_s: float,
     dt_s: float = 0.25,
+    crossing_gates: list[list[tuple[float, float, int]]] | None = None,
+    crossing_busy: NDArray[np.bool_] | None = None,
 ) -> TrafficResult:
     """Simulate vehicles along ``routes``.
 
@@ -105,6 +109,10 @@ def simulate(
         t0_abs_s: absolute time of the simulation start (traffic-light cycles run on absolute time).
         duration_s: simulated time.
         dt_s: step.
+        crossing_gates: per vehicle, ``(s_enter, s_leave, crossing)`` for the ped crossings on its route,
+            in route order.
+        crossing_busy: (num_crossings, S) bool at the simulation steps: a pedestrian is on the crossing; a
+            vehicle that can still stop waits in front of a busy crossing (yielding to pedestrians).
 
     Returns:
         :class:`TrafficResult` sampled every ``dt_s``.
@@ -152,6 +160,8 @@ def simulate(
     a_hist = np.zeros((n_agents, n_steps + 1), dtype=bool)
     s_hist[:, 0], v_hist[:, 0], a_hist[:, 0] = s, v, active
     rows = np.arange(n_agents)
+    with_crossings = [i for i in range(n_agents) if crossing_gates and crossing_gates[i]]
+    cptr = np.zeros(n_agents, dtype=np.int64)
     look = np.arange(LOOKAHEAD_POINTS)
     sqrt_ab = 2.0 * np.sqrt(drivers.accel_mps2 * drivers.decel_mps2)
     for step in range(1, n_steps + 1):
@@ -164,6 +174,8 @@ def simulate(
         e_ij = entry[:, col]  # (A, A): entry of j's lane in i's route
         centre_gap = e_ij + sin_now[None, :] - s[:, None]
         ok = np.isfinite(centre_gap) & (centre_gap > 0) & active[None, :] & (lane_now >= 0)[None, :]
+        if drivers.keeps_right is not None:
+            ok &= ~(drivers.keeps_right[None, :] & ~drivers.keeps_right[:, None])
         np.fill_diagonal(ok, False)
         gap = np.where(ok, centre_gap - half[:, None] - half[None, :], np.inf)
         lead = np.argmin(gap, axis=1)
@@ -226,6 +238,20 @@ def simulate(
             else:
                 holders.setdefault(lane, set()).add(i)
                 held[i].add(lane)
+        # ---- ped crossings
+        if crossing_gates is not None and crossing_busy is not None:
+            for i in with_crossings:
+                if not active[i]:
+                    continue
+                gates = crossing_gates[i]
+                while cptr[i] < len(gates) and gates[cptr[i]][1] < s[i] - half[i]:
+                    cptr[i] += 1
+                if cptr[i] >= len(gates):
+                    continue
+                s_in, _, c = gates[cptr[i]]
+                d = s_in - (s[i] + half[i])
+                if -0.5 < d < 30.0 and crossing_busy[c, step - 1] and d > v[i] * v[i] / 12.0 - 0.5:
+                    gate_gap[i] = min(gate_gap[i], d - 1.0)
         # ---- route end
         end_gap = np.where(stop_end, route_len - s - half, np.inf)
         # ---- IDM

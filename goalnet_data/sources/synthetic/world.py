@@ -21,12 +21,13 @@ from importlib import resources
 import numpy as np
 from numpy.typing import NDArray
 
-from goalnet_data.map.controls import StopLine, TrafficLight
+from goalnet_data.map.controls import LightState, StopLine, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene import AgentTracks, Scene, category_from_nuscenes
 from goalnet_data.sources.synthetic.agents import (
     SampledVehicles,
     StaticAgents,
+    crossing_pedestrians,
     merge_static,
     parked_vehicles,
     pedestrians,
@@ -34,7 +35,7 @@ from goalnet_data.sources.synthetic.agents import (
 )
 from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import CityStyle, RoadNetwork
-from goalnet_data.sources.synthetic.routes import ROUTE_STEP_M, Route, build_route, make_noncompliant
+from goalnet_data.sources.synthetic.routes import ROUTE_STEP_M, Route, build_route, crossing_gates, make_noncompliant
 from goalnet_data.sources.synthetic.simmap import SimMap, build_sim_map
 from goalnet_data.sources.synthetic.traffic import Drivers, simulate
 
@@ -60,8 +61,11 @@ class WorldConfig:
         spawn_radius_m: vehicles are placed on lanes within this distance of the ego's route.
         annotation_radius_m: agents farther than this from the ego are not annotated (range of (min, max)).
         traffic_density: scales the number of vehicles.
-        noncompliant_share: probability that a moving vehicle leaves the lane graph (shoulder, U-turn, car park).
-        pedestrians: range of pedestrians per scene.
+        noncompliant_share: probability that a moving vehicle's route leaves the lane graph (shoulder, U-turn,
+            car park); the manoeuvre shows in about a third of the annotated tracks, so 5-10 % of the tracks are
+            not map-compliant.
+        pedestrians: range of pedestrians per scene walking or standing on sidewalks.
+        crossers: range of pedestrians per scene crossing the road on ped crossings (vehicles yield to them).
         parking_occupancy: share of parking spots taken.
         position_noise_m: annotation noise (standard deviation) of box centres.
         yaw_noise_rad: annotation noise of headings.
@@ -78,8 +82,9 @@ class WorldConfig:
     spawn_radius_m: float = 110.0
     annotation_radius_m: tuple[float, float] = (45.0, 65.0)
     traffic_density: float = 1.0
-    noncompliant_share: float = 0.07
+    noncompliant_share: float = 0.2
     pedestrians: tuple[int, int] = (6, 28)
+    crossers: tuple[int, int] = (2, 8)
     parking_occupancy: float = 0.65
     position_noise_m: float = 0.04
     yaw_noise_rad: float = 0.012
@@ -174,6 +179,10 @@ class World:
 
 
 SCENES_PER_LOG = 8
+CYCLIST_OFFSET_M = 1.35
+"""Cyclists ride this far right of the lane centre; cars pass them rather than follow."""
+EGO_SIZE_M = (4.084, 1.730)
+"""Ego length and width: the nuScenes Renault Zoe."""
 
 
 def hex_token(*parts: object) -> str:
@@ -236,6 +245,17 @@ class _SceneMaker:
         assert best is not None
         return best
 
+    def _red_for(self, crossing: int, t0_abs: float, t1_abs: float) -> bool:
+        """Whether the vehicles crossing ped crossing ``crossing`` have red throughout [t0, t1] (True: no signal)."""
+        cw = self.net.crossings[crossing]
+        lights = [i for i, li in enumerate(self.net.lights) if li.junction == cw.junction and li.road == cw.road]
+        if cw.junction < 0 or not lights:
+            return True
+        times = np.arange(t0_abs, t1_abs + 0.25, 0.25)
+        return all(
+            self.sm.light_state(li, float(t)) in (LightState.RED,) for li in lights for t in times
+        )
+
     def make(self, index: int, name: str, split: str) -> SyntheticScene:
         cfg, sm, net = self.cfg, self.sm, self.net
         rng = np.random.default_rng([cfg.seed, 7, index])
@@ -262,12 +282,13 @@ class _SceneMaker:
                 s += 11.0 + float(rng.exponential(30.0 / density))
         n = 1 + len(starts)
         veh = sample_vehicles(rng, n, ego=True)
+        veh.length_m[0], veh.width_m[0] = EGO_SIZE_M
         routes = [ego_route]
         for k, (lane, s) in enumerate(starts, start=1):
             need = min(float(veh.max_speed_mps[k]), 15.0) * duration + 20.0
             r = build_route(sm, rng, lane, s, need)
             if veh.category[k] not in ("vehicle.bicycle",) and rng.random() < cfg.noncompliant_share:
-                at = float(rng.uniform(25.0, 140.0))
+                at = float(rng.uniform(30.0, 110.0))
                 if at < r.length_m - 15.0:
                     r = make_noncompliant(sm, rng, r, at)
             routes.append(r)
@@ -279,10 +300,19 @@ class _SceneMaker:
             headway_s=rng.uniform(0.9, 1.8, n),
             min_gap_m=rng.uniform(1.5, 3.0, n),
             max_speed_mps=veh.max_speed_mps,
+            keeps_right=veh.category == "vehicle.bicycle",
         )
         t_abs0 = index * 41.3 + cfg.seed * 7.1
         start_v = np.array([min(float(r.speed_mps[0]), 10.0) for r in routes]) * rng.uniform(0.3, 0.9, n)
-        res = simulate(sm, routes, np.zeros(n), start_v, drivers, t_abs0, duration)
+        focus = ego_route.xy[min(int(100.0 / ROUTE_STEP_M), len(ego_route.xy) - 1)]
+        crossers = crossing_pedestrians(
+            rng, net, focus, 90.0, int(rng.integers(cfg.crossers[0], cfg.crossers[1] + 1)), duration,
+            lambda c, t0, t1: self._red_for(c, t_abs0 + t0, t_abs0 + t1),
+        )
+        sim_times = np.arange(round(duration / 0.25) + 1, dtype=np.float64) * 0.25
+        busy = crossers.busy(len(net.crossings), sim_times)
+        gates = crossing_gates(net, routes, sorted(set(crossers.crossing.tolist())))
+        res = simulate(sm, routes, np.zeros(n), start_v, drivers, t_abs0, duration, 0.25, gates, busy)
         # keyframe times (simulation seconds), with a few ms of jitter as in nuScenes
         jitter = np.concatenate([[0.0], rng.uniform(-0.004, 0.004, n_t - 1)])
         t_kf = cfg.warmup_s + np.arange(n_t) * cfg.keyframe_interval_s + jitter
@@ -303,6 +333,9 @@ class _SceneMaker:
             p = r.xy[k0] * (1 - f) + r.xy[k0 + 1] * f
             xs[i], ys[i] = p[:, 0], p[:, 1]
             yaws[i] = _heading(r.xy)[np.rint(pos).astype(np.int64)]
+            if veh.category[i] == "vehicle.bicycle":
+                xs[i] += CYCLIST_OFFSET_M * np.sin(yaws[i])
+                ys[i] -= CYCLIST_OFFSET_M * np.cos(yaws[i])
         ego_xy = np.stack([xs[0], ys[0]], axis=-1)
         mid = ego_xy[n_t // 2]
         times_rel = t_kf - cfg.warmup_s
@@ -311,16 +344,20 @@ class _SceneMaker:
                 parked_vehicles(rng, net, mid, 130.0, cfg.parking_occupancy, n_t),
                 pedestrians(rng, net, mid, 80.0, int(rng.integers(cfg.pedestrians[0], cfg.pedestrians[1] + 1)),
                             times_rel),
+                crossers.at(t_kf),
             ],
             n_t,
         )
+        # a manoeuvre counts only where the annotated part of the track shows it: the route off the lane graph
+        off_s = np.array([float(np.argmax(r.lane < 0)) * ROUTE_STEP_M if not r.compliant else np.inf for r in routes])
+        shown = s_kf > off_s[:, None] + 1.0
         return self._assemble(index, name, split, rng, timestamps, t_abs0 + t_kf, veh, routes, xs, ys, yaws, v_kf,
-                              act, static)
+                              act, static, shown)
 
     def _assemble(
         self, index: int, name: str, split: str, rng: np.random.Generator, timestamps: NDArray[np.int64],
         t_abs: Array, veh: SampledVehicles, routes: list[Route], xs: Array, ys: Array, yaws: Array, v_kf: Array,
-        act: NDArray[np.bool_], static: StaticAgents,
+        act: NDArray[np.bool_], static: StaticAgents, shown: NDArray[np.bool_],
     ) -> SyntheticScene:
         cfg = self.cfg
         n_t = cfg.keyframes
@@ -336,11 +373,12 @@ class _SceneMaker:
         active = np.concatenate([act, np.ones((n_st, n_t), dtype=bool)])
         moving = np.concatenate([v_kf > 0.25, static.moving])
         parked_agent = np.concatenate([np.zeros(n_dyn, dtype=bool), static.parked])
-        compliant = np.concatenate([[r.compliant for r in routes], np.ones(n_st, dtype=bool)])
+        shown_all = np.concatenate([shown, np.zeros((n_st, n_t), dtype=bool)])
         maneuver = np.concatenate([[r.maneuver for r in routes], np.full(n_st, "")]).astype(np.str_)
         radius = float(rng.uniform(*cfg.annotation_radius_m))
         dist = np.hypot(x - x[0:1], y - y[0:1])
         valid = active & (dist <= radius) & (rng.random(active.shape) >= cfg.dropout)
+        compliant = ~(shown_all & valid).any(axis=1)
         valid[0] = True
         keep = valid.any(axis=1)
         keep[0] = True
@@ -349,6 +387,7 @@ class _SceneMaker:
         x, y, yaw, valid, dist, moving = x[sel], y[sel], yaw[sel], valid[sel], dist[sel], moving[sel]
         cat, length, width, height = cat[sel], length[sel], width[sel], height[sel]
         parked_agent, compliant, maneuver = parked_agent[sel], compliant[sel], maneuver[sel]
+        maneuver = np.where(compliant, "", maneuver).astype(np.str_)
         noise = np.ones(n)
         noise[0] = 0.25
         x = x + rng.normal(0.0, cfg.position_noise_m, (n, n_t)) * noise[:, None]

@@ -4,7 +4,7 @@ import pytest
 from goalnet_data.map.controls import LightState, StopLineType
 from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import CityStyle
-from goalnet_data.sources.synthetic.routes import build_route
+from goalnet_data.sources.synthetic.routes import build_route, crossing_gates
 from goalnet_data.sources.synthetic.simmap import SimMap, build_sim_map
 from goalnet_data.sources.synthetic.traffic import Drivers, TrafficResult, simulate
 
@@ -85,3 +85,33 @@ def test_followers_keep_their_distance(run) -> None:
         close += int((d[iu] < 2.0).sum())
         total += len(p)
     assert close <= 0.01 * total
+
+
+def test_vehicles_wait_in_front_of_a_busy_ped_crossing() -> None:
+    net = build_city(CityStyle.GRID, 2)
+    sm = build_sim_map(net)
+    rng = np.random.default_rng(1)
+    lanes = np.flatnonzero(~sm.is_item & (sm.length_m > 20))
+    routes = [build_route(sm, rng, int(lane), 0.0, 500.0) for lane in rng.choice(lanes, 120, replace=False)]
+    all_gates = crossing_gates(net, routes, list(range(len(net.crossings))))
+    # the crossing most routes run over, occupied for the whole run
+    counts = np.bincount([g[2] for gs in all_gates for g in gs], minlength=len(net.crossings))
+    c = int(np.argmax(counts))
+    gates = [[g for g in gs if g[2] == c] for gs in all_gates]
+    n = len(routes)
+    drivers = Drivers(
+        length_m=np.full(n, 4.6), speed_factor=np.ones(n), accel_mps2=np.full(n, 1.8), decel_mps2=np.full(n, 2.5),
+        headway_s=np.full(n, 1.3), min_gap_m=np.full(n, 2.0), max_speed_mps=np.full(n, 30.0),
+    )
+    busy = np.ones((len(net.crossings), 161), dtype=bool)
+    res = simulate(sm, routes, np.zeros(n), np.zeros(n), drivers, 0.0, 40.0, 0.25, gates, busy)
+    free = simulate(sm, routes, np.zeros(n), np.zeros(n), drivers, 0.0, 40.0, 0.25, gates, busy & False)
+    waited = crossed_free = 0
+    for i, gs in enumerate(gates):
+        if not gs or gs[0][0] < 40.0:  # only vehicles starting well before the crossing
+            continue
+        front = res.s_m[i] + 2.3
+        assert front.max() <= gs[0][0] + 0.5, f"vehicle {i} drove onto a busy crossing"
+        waited += 1
+        crossed_free += int((free.s_m[i] + 2.3).max() > gs[0][1])
+    assert waited >= 2 and crossed_free >= 1
