@@ -1,36 +1,192 @@
 """Entry points ``goalnet-train`` and ``goalnet-eval``.
 
-Training and evaluation need the shard format of the nuScenes build; until that lands, both commands say so
-and exit with status 2 instead of pretending to work.
+Thin argparse layers over :mod:`goalnet_model.train` and :mod:`goalnet_model.evaluate`.
+
+Exit status: 0 on success, 1 when the data or a checkpoint cannot be used (the message names the file and the
+problem), 2 on a usage error (argparse).
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import logging
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
-_NOT_YET = (
-    "{prog}: not available in goalnet {version}: it trains from dataset shards, which `goalnet-data build` "
-    "does not write yet"
-)
+import torch
+
+from goalnet_data.errors import GoalnetError
+from goalnet_data.shards.dataset import open_dataset
+from goalnet_model import __version__
+from goalnet_model.checkpoint import load_checkpoint
+from goalnet_model.config import ModelConfig, ModelKind, TrainConfig
+from goalnet_model.evaluate import evaluate, render_predictions, write_nuscenes_submission
+from goalnet_model.loader import Selection, ShardStream, resolve_device
+from goalnet_model.metrics import EXTRA_COLUMNS, TABLE_COLUMNS, markdown_table
+from goalnet_model.models import build_model
+from goalnet_model.train import RunExistsError, train
+
+log = logging.getLogger(__name__)
 
 
-def _unavailable(prog: str, argv: Sequence[str] | None) -> int:
-    from goalnet_model import __version__
+def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None, body: Any) -> int:
+    try:
+        args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:  # argparse exits 2 on usage errors and 0 on --help / --version
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    logging.basicConfig(
+        level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s"
+    )
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    try:
+        code: int = body(args)
+        return code
+    except (GoalnetError, ValueError) as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 1
 
-    args = list(sys.argv[1:] if argv is None else argv)
-    if args in (["--version"],):
-        print(f"{prog} {__version__}")
-        return 0
-    print(_NOT_YET.format(prog=prog, version=__version__), file=sys.stderr)
-    return 2
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--device", default="auto", help="auto | cpu | cuda (default: auto)")
+    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--quiet", action="store_true", help="warnings only, no progress bar")
+
+
+def train_parser() -> argparse.ArgumentParser:
+    """The ``goalnet-train`` argument parser."""
+    p = argparse.ArgumentParser(prog="goalnet-train", description="Train GoalNet or a baseline from dataset shards.")
+    p.add_argument("--shards", required=True, help="training dataset directory or URI")
+    p.add_argument("--out", required=True, type=Path, help="run directory (checkpoints, log.jsonl)")
+    p.add_argument("--model", default="goalnet", choices=[k.value for k in ModelKind])
+    p.add_argument("--temporal-modes", type=int, default=1, choices=[1, 2], help="GoalNet M (1T or 2T)")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--hidden", type=int, default=64, help="MLP / RNN width")
+    p.add_argument("--max-steps", type=int, default=0, help="stop after this many steps (0: no limit)")
+    p.add_argument("--val-shards", default=None, help="validation dataset (default: hold out scenes of --shards)")
+    p.add_argument("--val-fraction", type=float, default=0.1, help="share of scenes held out without --val-shards")
+    p.add_argument("--val-every", type=int, default=0, help="also validate every N steps (0: each epoch)")
+    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--covernet-epsilon", type=float, default=2.0, help="CoverNet coverage tolerance, m")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--resume", action="store_true", help="continue the run in --out")
+    group.add_argument("--overwrite", action="store_true", help="start over, replacing the run in --out")
+    _common(p)
+    return p
+
+
+def _train(args: argparse.Namespace) -> int:
+    model = ModelConfig(
+        kind=ModelKind(args.model),
+        temporal_modes=args.temporal_modes,
+        hidden=args.hidden,
+        covernet_epsilon_m=args.covernet_epsilon,
+    )
+    cfg = TrainConfig(
+        model=model,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        val_every=args.val_every,
+        val_fraction=args.val_fraction,
+        num_workers=args.workers,
+    )
+    try:
+        metrics = train(
+            args.shards,
+            args.out,
+            cfg,
+            device_name=args.device,
+            val_shards=args.val_shards,
+            resume=args.resume,
+            overwrite=args.overwrite,
+            progress=not args.quiet,
+        )
+    except RunExistsError as exc:
+        print(f"goalnet-train: error: {exc}", file=sys.stderr)
+        return 1
+    val = metrics.get("val", {})
+    print(f"{model.display_name}: run {args.out}")
+    if val:
+        print(markdown_table([(model.display_name, val)], TABLE_COLUMNS))
+    if "train_samples_per_s" in metrics:
+        print(f"training: {metrics['train_samples_per_s']:,.0f} samples/s, final loss {metrics['train_loss']:.3f}")
+    return 0
 
 
 def train_main(argv: Sequence[str] | None = None) -> int:
     """``goalnet-train``."""
-    return _unavailable("goalnet-train", argv)
+    return _run(train_parser(), argv, _train)
+
+
+def eval_parser() -> argparse.ArgumentParser:
+    """The ``goalnet-eval`` argument parser."""
+    p = argparse.ArgumentParser(prog="goalnet-eval", description="Evaluate a checkpoint on dataset shards.")
+    p.add_argument("--checkpoint", required=True, type=Path, help="run directory (or its checkpoint.json)")
+    p.add_argument("--shards", required=True, help="evaluation dataset directory or URI")
+    p.add_argument("--out", type=Path, default=None, help="write the metrics JSON here")
+    p.add_argument("--batch-size", type=int, default=128)
+    p.add_argument("--nuscenes-submission", type=Path, default=None, help="write nuScenes challenge predictions")
+    p.add_argument("--render", type=Path, default=None, help="draw predictions for the first rows into this folder")
+    p.add_argument("--render-count", type=int, default=8)
+    _common(p)
+    return p
+
+
+def _eval(args: argparse.Namespace) -> int:
+    device = resolve_device(args.device)
+    meta, state = load_checkpoint(args.checkpoint, map_location="cpu")
+    model = build_model(meta.config.model)
+    if state.get("model"):
+        model.load_state_dict(state["model"])
+    model.to(device)
+    dataset = open_dataset(args.shards)
+    pipeline_hash = str(dataset.manifest.raw.get("pipeline", {}).get("hash", ""))
+    if pipeline_hash != meta.pipeline_hash:
+        log.warning(
+            "%s: pipeline hash %s differs from the training data's %s", args.shards, pipeline_hash, meta.pipeline_hash
+        )
+    bev = meta.config.model.bev if meta.config.model.kind.uses_bev else None
+    stream = ShardStream(args.shards, args.batch_size, Selection.EVAL, bev=bev)
+    summary = evaluate(model, stream, device)
+    name = meta.config.model.display_name
+    result = {
+        "model": name,
+        "checkpoint": str(args.checkpoint),
+        "dataset": args.shards,
+        "schema": dataset.manifest.schema,
+        "pipeline_hash": pipeline_hash,
+        "trained": {"step": meta.step, "epoch": meta.epoch, "config": meta.config.to_dict()},
+        "metrics": summary,
+    }
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=2, sort_keys=True))
+    if args.nuscenes_submission is not None:
+        all_rows = ShardStream(args.shards, args.batch_size, Selection.ALL, bev=bev)  # every row, as the devkit wants
+        n = write_nuscenes_submission(model, all_rows, device, args.nuscenes_submission)
+        print(f"nuScenes submission: {n} predictions -> {args.nuscenes_submission}")
+    if args.render is not None:
+        paths = render_predictions(model, stream, device, args.render, args.render_count)
+        print(f"rendered {len(paths)} samples -> {args.render}")
+    for subset in ("all", "turning"):
+        s = summary[subset]
+        modes = f"{s['modes']:.2f} +- {s['modes_std']:.2f}" if "modes" in s else "---"
+        print(f"\n{subset} ({s['count']} actors; modes per actor {modes})")
+        print(markdown_table([(name, s)], TABLE_COLUMNS))
+        print(markdown_table([(name, s)], EXTRA_COLUMNS))
+    return 0
 
 
 def eval_main(argv: Sequence[str] | None = None) -> int:
     """``goalnet-eval``."""
-    return _unavailable("goalnet-eval", argv)
+    return _run(eval_parser(), argv, _eval)

@@ -1,0 +1,193 @@
+"""Model and training configuration: frozen dataclasses, JSON round trips, defaults with their source.
+
+Values the paper fixes cite the section; values it leaves open say "not in the paper" with the reason for the
+choice. A checkpoint carries the whole :class:`TrainConfig` as JSON, so a run can be rebuilt from it alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from typing import Any
+
+
+class ModelKind(enum.Enum):
+    """Which predictor to train (Sec. 4.2 baselines, Sec. 3 GoalNet)."""
+
+    GOALNET = "goalnet"
+    MTP = "mtp"
+    MULTIPATH = "multipath"
+    COVERNET = "covernet"
+    CV = "cv"
+    CTRV = "ctrv"
+
+    @property
+    def trainable(self) -> bool:
+        """Physics baselines have no parameters."""
+        return self not in (ModelKind.CV, ModelKind.CTRV)
+
+    @property
+    def uses_bev(self) -> bool:
+        """The learned baselines read the actor-centric BEV raster (App. B.2)."""
+        return self in (ModelKind.MTP, ModelKind.MULTIPATH, ModelKind.COVERNET)
+
+
+@dataclasses.dataclass(frozen=True)
+class BevConfig:
+    """Actor-centric bird's-eye-view raster for the baselines (App. B.2, shrunk to train on CPU).
+
+    The paper crops a (64, 64) patch over 40 m x 40 m from a scene image with 8 map channels. The shards carry
+    no full map, so the raster draws what each row has: the goal paths (the lanes ahead of the actor), the
+    neighbours' boxes and speeds, and the actor's own history and box. Channels: 0 lanes, 1 neighbour
+    occupancy, 2 neighbour speed / 10 m/s, 3 actor history (faded) and box.
+
+    Attributes:
+        size_px: image side, pixels.
+        resolution_m: metres per pixel (not in the paper: 1 m keeps the image small on CPU).
+        ahead_m: metres in front of the actor that the image covers (the rest lies behind it).
+    """
+
+    size_px: int = 48
+    resolution_m: float = 1.0
+    ahead_m: float = 36.0
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if self.size_px < 8 or not self.resolution_m > 0 or not 0 < self.ahead_m <= self.size_px * self.resolution_m:
+            raise ValueError(f"BevConfig: size_px >= 8, resolution_m > 0, 0 < ahead_m <= extent required: {self}")
+
+    @property
+    def channels(self) -> int:
+        """Number of raster channels."""
+        return 4
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """Architecture and loss settings.
+
+    Attributes:
+        kind: the predictor.
+        temporal_modes: M, temporal modes per spatial mode (Sec. 3.4: GoalNet-1T M = 1, GoalNet-2T M = 2).
+        hidden: width of every MLP and the history RNN (not in the paper).
+        cnn_channels: channels of the three (3, 1) path-raster convolutions (App. A.2; width not in the paper).
+        pool_along: along-path cells left after the max pooling of the path raster encoder (not in the paper:
+            a global max would drop where along the path a stop line or an actor is).
+        cross_track_weight: gamma > 1 of the regression loss (Sec. 3.6; the value is not in the paper).
+        regression_weight: weight of the regression loss against the classification loss (not in the paper).
+        residual: heads regress offsets from constant-speed motion ``(v t, 0)`` in each mode's frame: along the
+            goal path for goal modes (lane following at the current speed), along the heading for the goal-free
+            mode and for MTP (constant velocity). Not in the paper, which regresses the trajectory directly; the
+            same outputs, much easier to fit with small models.
+        output_scale_m: head outputs are multiplied by this (keeps the last layer's outputs near unit scale).
+        input_scale_m: positions fed to the networks are divided by this.
+        mtp_modes: MTP modes (Sec. 4.2: 3).
+        num_anchors: MultiPath anchors from k-means (Sec. 4.2: 64), or the CoverNet set size once built.
+        covernet_epsilon_m: CoverNet's coverage tolerance epsilon (max pointwise distance), metres.
+        bev: the baselines' raster.
+    """
+
+    kind: ModelKind = ModelKind.GOALNET
+    temporal_modes: int = 1
+    hidden: int = 64
+    cnn_channels: int = 16
+    pool_along: int = 8
+    cross_track_weight: float = 2.0
+    regression_weight: float = 1.0
+    residual: bool = True
+    output_scale_m: float = 5.0
+    input_scale_m: float = 10.0
+    mtp_modes: int = 3
+    num_anchors: int = 64
+    covernet_epsilon_m: float = 2.0
+    bev: BevConfig = dataclasses.field(default_factory=BevConfig)
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if self.temporal_modes < 1 or self.hidden < 1 or self.cnn_channels < 1 or self.pool_along < 1:
+            raise ValueError(f"ModelConfig: temporal_modes, hidden, cnn_channels, pool_along >= 1 required: {self}")
+        if not self.cross_track_weight > 0 or self.mtp_modes < 1 or self.num_anchors < 1:
+            raise ValueError(f"ModelConfig: cross_track_weight > 0, mtp_modes, num_anchors >= 1 required: {self}")
+        if not self.covernet_epsilon_m > 0 or not self.output_scale_m > 0 or not self.input_scale_m > 0:
+            raise ValueError(f"ModelConfig: covernet_epsilon_m, output_scale_m, input_scale_m > 0 required: {self}")
+
+    @property
+    def display_name(self) -> str:
+        """Name as the paper's tables write it."""
+        names = {
+            ModelKind.GOALNET: f"GoalNet-{self.temporal_modes}T",
+            ModelKind.MTP: "MTP",
+            ModelKind.MULTIPATH: "MultiPath",
+            ModelKind.COVERNET: "CoverNet",
+            ModelKind.CV: "Constant velocity",
+            ModelKind.CTRV: "Constant velocity + yaw rate",
+        }
+        return names[self.kind]
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        model: the architecture.
+        epochs: passes over the training rows.
+        batch_size: actors per step.
+        lr: AdamW learning rate (not in the paper).
+        weight_decay: AdamW weight decay.
+        grad_clip: gradient norm clip (0 disables).
+        seed: seeds torch, numpy and the shuffle.
+        max_steps: stop after this many optimizer steps (0: no limit).
+        val_every: validate every this many steps (0: at the end of each epoch only).
+        val_fraction: share of the training dataset's scenes held out for validation when no ``val_shards``.
+        num_workers: DataLoader worker processes.
+        shuffle_buffer: record batches mixed per shuffle group.
+        anchor_samples: training futures used to fit MultiPath anchors / the CoverNet set.
+    """
+
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
+    epochs: int = 10
+    batch_size: int = 64
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    grad_clip: float = 5.0
+    seed: int = 0
+    max_steps: int = 0
+    val_every: int = 0
+    val_fraction: float = 0.1
+    num_workers: int = 0
+    shuffle_buffer: int = 8
+    anchor_samples: int = 20000
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0 or self.max_steps < 0 or self.val_every < 0:
+            raise ValueError(f"TrainConfig: epochs, batch_size >= 1, lr > 0, max_steps, val_every >= 0: {self}")
+        if not 0.0 <= self.val_fraction < 1.0 or self.num_workers < 0 or self.shuffle_buffer < 1:
+            raise ValueError(f"TrainConfig: val_fraction in [0, 1), num_workers >= 0, shuffle_buffer >= 1: {self}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (enums by value)."""
+        out: dict[str, Any] = _to_json(dataclasses.asdict(self))
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        """Inverse of :meth:`to_dict`; unknown keys are errors."""
+        m = dict(d.get("model", {}))
+        bev = BevConfig(**m.pop("bev", {}))
+        if "kind" in m:
+            m["kind"] = ModelKind(m["kind"])
+        model = ModelConfig(bev=bev, **m)
+        rest = {k: v for k, v in d.items() if k != "model"}
+        return cls(model=model, **rest)
+
+
+def _to_json(value: Any) -> Any:
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, dict):
+        return {k: _to_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_to_json(v) for v in value]
+    return value

@@ -1,0 +1,211 @@
+"""A streaming, worker-sharded loader over a shard dataset.
+
+:class:`ShardStream` is an ``IterableDataset`` of ready :class:`~goalnet_model.batch.Batch` es: each worker (and
+each DDP rank, when ``torch.distributed`` is initialised) reads its own share of the dataset, filters rows with
+Arrow compute, shuffles within a buffer of record batches and converts whole slices with
+:func:`~goalnet_model.batch.batch_from_arrow`. The split is by whole shards when there are at least as many
+shards as readers, else by record batch. Schema versions are checked when the dataset is opened and on every
+shard (``goalnet_data.shards``): another major version is a :class:`~goalnet_data.errors.SchemaVersionError`
+naming both versions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import zlib
+from collections.abc import Iterator
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader, IterableDataset, get_worker_info
+
+from goalnet_data.shards.dataset import ShardDataset, open_dataset
+from goalnet_model.batch import Batch, batch_from_arrow
+from goalnet_model.config import BevConfig
+
+MIN_EVAL_DISPLACEMENT_M = 1.0
+"""App. B.1: evaluation drops actors that move less than 1 m over the 6 s horizon."""
+
+
+class Selection(enum.Enum):
+    """Which rows a loader yields (App. B.1)."""
+
+    TRAIN = "train"  # not parked, full 6 s future
+    EVAL = "eval"  # additionally moving at least MIN_EVAL_DISPLACEMENT_M
+    ALL = "all"  # every row (predictions for a submission)
+
+
+def selection_mask(table: pa.Table | pa.RecordBatch, selection: Selection) -> pa.Array:
+    """Boolean mask of the rows a selection keeps."""
+    if selection is Selection.ALL:
+        return pa.array(np.ones(table.num_rows, dtype=bool))
+    keep = pc.and_(pc.and_(table.column("has_full_future"), pc.invert(table.column("is_parked"))), table["label_valid"])
+    if selection is Selection.EVAL:
+        keep = pc.and_(keep, pc.greater_equal(table.column("future_displacement_m"), MIN_EVAL_DISPLACEMENT_M))
+    return keep
+
+
+def holdout_scenes(dataset: ShardDataset, fraction: float) -> frozenset[str]:
+    """A deterministic ``fraction`` of the dataset's scenes (at least one when fraction > 0), by crc32 order."""
+    scenes = sorted({s for shard in dataset.shards for s in shard.scenes})
+    if fraction <= 0 or len(scenes) < 2:
+        return frozenset()
+    count = max(1, round(fraction * len(scenes)))
+    return frozenset(sorted(scenes, key=lambda s: (zlib.crc32(s.encode()), s))[:count])
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneFilter:
+    """Keep rows whose scene is (``keep_listed``) or is not in ``scenes``; empty ``scenes`` keeps every row."""
+
+    scenes: frozenset[str] = frozenset()
+    keep_listed: bool = False
+
+    def wants_shard(self, shard_scenes: tuple[str, ...]) -> bool:
+        """Whether a shard can contain wanted rows."""
+        if not self.scenes:
+            return True
+        listed = [s in self.scenes for s in shard_scenes]
+        return any(listed) if self.keep_listed else not all(listed)
+
+    def mask(self, table: pa.Table | pa.RecordBatch) -> pa.Array | None:
+        """Row mask, or None to keep everything."""
+        if not self.scenes:
+            return None
+        inside = pc.is_in(table.column("scene_id"), value_set=pa.array(sorted(self.scenes)))
+        return inside if self.keep_listed else pc.invert(inside)
+
+
+def reader_slot() -> tuple[int, int]:
+    """(this reader's index, number of readers) over DDP ranks x DataLoader workers."""
+    rank, world = 0, 1
+    if dist.is_available() and dist.is_initialized():
+        rank, world = dist.get_rank(), dist.get_world_size()
+    info = get_worker_info()
+    wid, workers = (info.id, info.num_workers) if info is not None else (0, 1)
+    return rank * workers + wid, world * workers
+
+
+class ShardStream(IterableDataset[Batch]):
+    """Batches of selected rows from a dataset URI; see the module docstring.
+
+    Args:
+        uri: dataset directory or filesystem URI.
+        batch_size: rows per batch.
+        selection: which rows.
+        shuffle: shuffle units per epoch and rows within a buffer.
+        seed: shuffle seed (combined with the epoch).
+        bev: rasterize the baselines' BEV image.
+        scene_filter: restrict to (or exclude) scenes, e.g. a validation hold-out.
+        shuffle_buffer: record batches per shuffle group.
+        drop_last: drop each reader's final short batch.
+    """
+
+    def __init__(
+        self,
+        uri: str,
+        batch_size: int,
+        selection: Selection = Selection.TRAIN,
+        shuffle: bool = False,
+        seed: int = 0,
+        bev: BevConfig | None = None,
+        scene_filter: SceneFilter | None = None,
+        shuffle_buffer: int = 8,
+        drop_last: bool = False,
+    ) -> None:
+        super().__init__()
+        if batch_size < 1:
+            raise ValueError(f"ShardStream: batch_size must be >= 1, got {batch_size}")
+        self.uri = uri
+        self.dataset = open_dataset(uri)  # checks the manifest's schema version now, in the parent
+        self.batch_size = batch_size
+        self.selection = selection
+        self.shuffle = shuffle
+        self.seed = seed
+        self.bev = bev
+        self.scene_filter = scene_filter or SceneFilter()
+        self.shuffle_buffer = shuffle_buffer
+        self.drop_last = drop_last
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Reshuffle for a new epoch (call before iterating; workers get a copy at iterator creation)."""
+        self.epoch = epoch
+
+    def units(self, slot: int, readers: int) -> list[tuple[int, int]]:
+        """The (shard, record batch) pairs this reader reads, in reading order."""
+        rng = np.random.default_rng([self.seed, self.epoch])
+        shards = [i for i, s in enumerate(self.dataset.shards) if self.scene_filter.wants_shard(s.scenes)]
+        if self.shuffle:
+            shards = [shards[i] for i in rng.permutation(len(shards))]
+        if len(shards) >= readers:
+            mine = [(i, b) for i in shards[slot::readers] for b in range(self.dataset.shards[i].record_batches)]
+        else:
+            every = [(i, b) for i in shards for b in range(self.dataset.shards[i].record_batches)]
+            mine = every[slot::readers]
+        if self.shuffle:
+            mine = [mine[i] for i in rng.permutation(len(mine))]
+        return mine
+
+    def iter_tables(self) -> Iterator[pa.Table]:
+        """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short)."""
+        slot, readers = reader_slot()
+        rng = np.random.default_rng([self.seed, self.epoch, slot])
+        units = self.units(slot, readers)
+        readers_open: dict[int, pa.ipc.RecordBatchFileReader] = {}
+        carry: pa.Table | None = None
+        for start in range(0, len(units), self.shuffle_buffer):
+            parts: list[pa.RecordBatch] = []
+            for shard, b in units[start : start + self.shuffle_buffer]:
+                if shard not in readers_open:
+                    readers_open.clear()  # one open shard at a time
+                    readers_open[shard] = self.dataset.open_shard(shard)
+                rb = readers_open[shard].get_batch(b)
+                keep = selection_mask(rb, self.selection)
+                scene_keep = self.scene_filter.mask(rb)
+                if scene_keep is not None:
+                    keep = pc.and_(keep, scene_keep)
+                parts.append(rb.filter(keep))
+            table = pa.Table.from_batches(parts, schema=parts[0].schema) if parts else None
+            if table is None or table.num_rows == 0:
+                continue
+            if carry is not None and carry.num_rows:
+                table = pa.concat_tables([carry, table])
+            if self.shuffle:
+                table = table.take(pa.array(rng.permutation(table.num_rows)))
+            full = table.num_rows // self.batch_size * self.batch_size
+            for i in range(0, full, self.batch_size):
+                yield table.slice(i, self.batch_size)
+            carry = table.slice(full)
+        if carry is not None and carry.num_rows and not self.drop_last:
+            yield carry
+
+    def __iter__(self) -> Iterator[Batch]:
+        for table in self.iter_tables():
+            yield batch_from_arrow(table, self.bev)
+
+
+def make_loader(stream: ShardStream, num_workers: int = 0) -> DataLoader[Batch]:
+    """A DataLoader over a stream (batches are built by the stream, so ``batch_size=None``)."""
+    return DataLoader(
+        stream,
+        batch_size=None,
+        num_workers=num_workers,
+        persistent_workers=False,
+        prefetch_factor=4 if num_workers > 0 else None,
+    )
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` (CUDA when available), ``cpu`` or ``cuda``."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name not in ("cpu", "cuda") and not name.startswith("cuda:"):
+        raise ValueError(f"device must be auto, cpu or cuda, got {name!r}")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError("device cuda requested but torch.cuda.is_available() is False")
+    return torch.device(name)
