@@ -12,11 +12,15 @@ pipeline's history and future are then sampled from the frames by :mod:`goalnet_
 **Identity.** Entities are grouped by id. An id with at most one entity per snapshot is one track, split
 only where the category changes or the box jumps farther than ``gate_base_m + max_speed_mps * dt``. An id
 with two or more entities in some snapshot is an **id collision** (nuscenes2mcap writes 4-character ids):
-its entities are associated snapshot by snapshot to sub-tracks by a constant-velocity prediction, accepting
-a pairing only when it is mutually nearest, within the gate, of the same category, and unambiguous (every
+its entities are associated snapshot by snapshot to sub-tracks by a constant-velocity prediction (before a
+velocity is known, a vehicle must move forward along its heading), accepting a pairing only when it is
+mutually nearest, within the gate, of the same category, and unambiguous (every
 other candidate at least ``ambiguity_ratio`` times and ``ambiguity_margin_m`` farther); anything else ends
-the sub-track and starts a new one. Tracks are fragmented rather than ever merging two objects. Sub-tracks
-of an id are called ``<id>#1``, ``<id>#2``, ... in order of appearance.
+the sub-track and starts a new one. Two entities of one snapshot never share a track (by construction), and
+across snapshots a doubtful pairing fragments a track rather than joining two objects; what cannot be told
+apart is an object missed at one snapshot while another with its id appears where it was predicted (or,
+before a velocity is known, ahead of it). Sub-tracks of an id are called ``<id>#1``, ``<id>#2``, ... in order
+of appearance.
 """
 
 from __future__ import annotations
@@ -50,6 +54,10 @@ class TrackConfig:
         gate_base_m: association gate at zero time difference, metres.
         gate_speed_mps: growth of the gate per second for a sub-track with a velocity estimate.
         max_speed_mps: growth of the gate without one; jumps faster than this split a track.
+        max_walk_speed_mps: growth of the gate without a velocity for non-vehicles.
+        reverse_allowance_m: how far behind its last box a vehicle without a velocity may be found.
+        lateral_base_m: how far sideways of its heading a vehicle without a velocity may be found ...
+        lateral_per_m: ... plus this much per metre ahead.
         ambiguity_ratio: the runner-up must be this many times farther than the best pairing.
         ambiguity_margin_m: ... and at least this much farther.
         track_gap_s: a colliding id's sub-track unseen for longer than this ends.
@@ -62,8 +70,12 @@ class TrackConfig:
     sample_step_s: float = 0.5
     select_tolerance_s: float = 0.05
     gate_base_m: float = 3.0
-    gate_speed_mps: float = 5.0
+    gate_speed_mps: float = 3.0
     max_speed_mps: float = 40.0
+    max_walk_speed_mps: float = 4.0
+    reverse_allowance_m: float = 0.5
+    lateral_base_m: float = 1.5
+    lateral_per_m: float = 0.3
     ambiguity_ratio: float = 2.0
     ambiguity_margin_m: float = 1.0
     track_gap_s: float = 1.5
@@ -138,11 +150,19 @@ def _split_unique(t_us: IntArray, xy: Array, cat: IntArray, cfg: TrackConfig) ->
     return np.concatenate([[0], np.cumsum(brk)]).astype(np.int64)
 
 
-def _associate(t_us: IntArray, xy: Array, cat: IntArray, cfg: TrackConfig) -> IntArray:
-    """Sub-track number per observation of a colliding id (time-sorted; see the module docstring)."""
+def _associate(
+    t_us: IntArray, xy: Array, yaw: Array, cat: IntArray, vehicle: NDArray[np.bool_], cfg: TrackConfig
+) -> IntArray:
+    """Sub-track number per observation of a colliding id (time-sorted; see the module docstring).
+
+    A sub-track seen once has no velocity; for a vehicle, a candidate must then lie ahead along its heading
+    (at most ``reverse_allowance_m`` behind, within ``lateral_base_m + lateral_per_m * along`` sideways) so that
+    a convoy at 2 Hz does not alias onto the car behind, and it must continue in the id's next snapshot (else
+    it ends). Objects moving about their spacing per snapshot cannot be told apart: their tracks fragment.
+    """
     n = len(t_us)
     label = np.full(n, -1, np.int64)
-    # active sub-tracks: [label, last_t_us, x, y, vx, vy, has_velocity, category]
+    # active sub-tracks: [label, last_t_us, x, y, vx, vy, has_velocity, category, yaw, vehicle]
     active: list[list[Any]] = []
     next_label = 0
     bounds = np.flatnonzero(np.diff(t_us)) + 1
@@ -157,9 +177,17 @@ def _associate(t_us: IntArray, xy: Array, cat: IntArray, cfg: TrackConfig) -> In
             for i, a in enumerate(active):
                 dt = (t - a[1]) / 1e6
                 px, py = a[2] + a[4] * dt, a[3] + a[5] * dt
-                gate = cfg.gate_base_m + (cfg.gate_speed_mps if a[6] else cfg.max_speed_mps) * dt
-                dist = np.hypot(xy[rows, 0] - px, xy[rows, 1] - py)
+                speed = cfg.gate_speed_mps if a[6] else (cfg.max_speed_mps if a[9] else cfg.max_walk_speed_mps)
+                gate = cfg.gate_base_m + speed * dt
+                dx, dy = xy[rows, 0] - px, xy[rows, 1] - py
+                dist = np.hypot(dx, dy)
                 ok = (dist <= gate) & (cat[rows] == a[7])
+                if a[9] and not a[6]:
+                    c, s_ = np.cos(a[8]), np.sin(a[8])
+                    along, side = dx * c + dy * s_, -dx * s_ + dy * c
+                    ok &= (along >= -cfg.reverse_allowance_m) & (
+                        np.abs(side) <= cfg.lateral_base_m + cfg.lateral_per_m * np.abs(along)
+                    )
                 d[i, ok] = dist[ok]
             for i in range(k):
                 j = int(np.argmin(d[i]))
@@ -183,14 +211,15 @@ def _associate(t_us: IntArray, xy: Array, cat: IntArray, cfg: TrackConfig) -> In
                 dt = (t - a[1]) / 1e6
                 vx, vy = (xy[r, 0] - a[2]) / dt, (xy[r, 1] - a[3]) / dt
                 label[r] = a[0]
-                survivors.append([a[0], t, xy[r, 0], xy[r, 1], vx, vy, True, a[7]])
-            elif i not in ended:
+                survivors.append([a[0], t, xy[r, 0], xy[r, 1], vx, vy, True, a[7], yaw[r], a[9]])
+            elif i not in ended and a[6]:  # a sub-track without a velocity must continue in the next snapshot
                 survivors.append(a)
         for j in range(m):
             if j not in taken:
                 r = rows[j]
                 label[r] = next_label
-                survivors.append([next_label, t, xy[r, 0], xy[r, 1], 0.0, 0.0, False, int(cat[r])])
+                row = [next_label, t, xy[r, 0], xy[r, 1], 0.0, 0.0, False, int(cat[r]), yaw[r], bool(vehicle[r])]
+                survivors.append(row)
                 next_label += 1
         active = survivors
     return label
@@ -240,6 +269,7 @@ def build_tracks(
     snap_times, ent_snap = _snapshot_times(snap)
     cat_codes = np.array([category_from_nuscenes(c).value for c in snap.category_names] or [0], np.int64)
     raw_cat = snap.category.astype(np.int64)  # name index: a change of name splits
+    is_vehicle = np.array([AgentCategory(int(k)).is_vehicle for k in cat_codes], dtype=bool)
     rows_all = np.flatnonzero(use)
     order = rows_all[np.lexsort((ent_snap[rows_all], snap.entity_id[rows_all]))]
     ids_sorted = snap.entity_id[order]
@@ -260,7 +290,7 @@ def build_tracks(
             hit = [s for s, c in counts.items() if c > 1]
             collision_snaps.update(hit)
             collision_entities += sum(counts[s] for s in hit)
-            sub = _associate(t_us, xy[rows], raw_cat[rows], cfg)
+            sub = _associate(t_us, xy[rows], yaw[rows], raw_cat[rows], is_vehicle[snap.category[rows]], cfg)
         else:
             sub = _split_unique(t_us, xy[rows], raw_cat[rows], cfg)
         raw_id = snap.ids[int(snap.entity_id[rows[0]])]

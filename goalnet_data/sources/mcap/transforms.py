@@ -7,10 +7,10 @@ A frame's pose in the world at time t is found by walking from the frame to its 
 ``map`` (at most :data:`MAX_DEPTH` links). Each link ``parent_from_child`` at time t is:
 
 - the link's only sample, when it has one (a static transform);
-- else the sample within ``match_tolerance_ns`` of t, when there is one;
 - else interpolated between the samples bracketing t when they are at most ``max_gap_ns`` apart:
   translation linearly, rotation by normalised linear interpolation (on the shorter arc);
-- else unresolved (never extrapolated).
+- else the nearest sample when it is within ``match_tolerance_ns`` of t (just outside the recorded range);
+- else unresolved (never extrapolated further).
 
 A child listed under several parents uses the parent of most samples.
 """
@@ -147,10 +147,10 @@ class FrameTree:
         exact = np.minimum(err_lo, err_hi) <= self.match_tolerance_ns
         inside = (ts[lo] <= times_ns) & (times_ns <= ts[hi]) & (ts[hi] - ts[lo] <= self.max_gap_ns)
         frac = np.clip((times_ns - ts[lo]) / np.maximum(ts[hi] - ts[lo], 1), 0.0, 1.0)[:, None]
-        tr = np.where(
-            exact[:, None], link.translation[near], (1 - frac) * link.translation[lo] + frac * link.translation[hi]
-        )
-        rot = np.where(exact[:, None], link.rotation[near], (1 - frac) * link.rotation[lo] + frac * link.rotation[hi])
+        lerp_tr = (1 - frac) * link.translation[lo] + frac * link.translation[hi]
+        lerp_rot = (1 - frac) * link.rotation[lo] + frac * link.rotation[hi]
+        tr = np.where(inside[:, None], lerp_tr, link.translation[near])
+        rot = np.where(inside[:, None], lerp_rot, link.rotation[near])
         valid = exact | inside
         return FramePoses(
             valid, np.where(valid[:, None], tr, 0.0), normalize_quaternion(np.where(valid[:, None], rot, 0.0))
