@@ -19,7 +19,7 @@ from goalnet_data.kinematics import AgentStates, estimate_states
 from goalnet_data.labels import PathLabels, auto_label
 from goalnet_data.raster import Neighbors, SceneControls, path_rasters
 from goalnet_data.rollout import kinematic_rollout
-from goalnet_data.samples import future_window, history_window
+from goalnet_data.samples import sample_tracks
 from goalnet_data.scene.scene import Scene
 
 Array = NDArray[np.float64]
@@ -28,11 +28,11 @@ IntArray = NDArray[np.int64]
 
 @dataclasses.dataclass(frozen=True)
 class FrameFeatures:
-    """Features of A target actors at one frame; P goal paths in total (see :class:`GoalPaths`).
+    """Features of A (frame, agent) rows, sorted by frame; P goal paths in total (see :class:`GoalPaths`).
 
     Attributes:
-        frame: frame index.
-        timestamp_us: frame time.
+        frames: (A,) frame index of each row.
+        timestamps_us: (A,) frame time of each row.
         agents: (A,) indices of the target actors in the scene's tracks.
         states: (A,) :class:`AgentStates` of the targets.
         history_xy: (A, H + 1, 2) world positions, oldest first, the current one last.
@@ -50,8 +50,8 @@ class FrameFeatures:
         goal_stats: goal-proposal counters of this frame.
     """
 
-    frame: int
-    timestamp_us: int
+    frames: IntArray
+    timestamps_us: NDArray[np.int64]
     agents: IntArray
     states: AgentStates
     history_xy: Array
@@ -108,37 +108,82 @@ def closest_neighbors(states: AgentStates, targets: IntArray, k: int) -> Neighbo
     )
 
 
-def compute_frame_features(
+def _concat_states(parts: list[AgentStates]) -> AgentStates:
+    return AgentStates(
+        **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(AgentStates)}
+    )
+
+
+def _concat_neighbors(parts: list[Neighbors]) -> Neighbors:
+    return Neighbors(
+        **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Neighbors)}
+    )
+
+
+def compute_features(
     scene: Scene,
-    frame: int,
+    frames: ArrayLike,
     agents: ArrayLike,
     config: FeatureConfig | None = None,
     controls: SceneControls | None = None,
 ) -> FrameFeatures:
-    """Compute every per-actor feature of the paper for ``agents`` at ``frame``.
+    """Compute every per-actor feature of the paper for R (frame, agent) rows of one scene.
+
+    Rows may come from many frames: the projections, labels and rasters of all their goal paths then run as
+    single batched calls, which is what makes scenes with few actors per frame fast.
 
     Args:
         scene: the scene.
-        frame: frame index.
-        agents: (A,) indices of target actors; each must be valid at ``frame``.
+        frames: (R,) frame index of each row.
+        agents: (R,) agent index of each row; each agent must be valid at its frame.
         config: feature configuration; defaults to the paper's.
-        controls: the scene's prepared controls (pass it when calling for many frames of one scene).
+        controls: the scene's prepared controls (pass it when calling many times for one scene).
 
     Returns:
-        :class:`FrameFeatures`.
+        :class:`FrameFeatures` over the R rows (``frames`` and ``timestamps_us`` per row).
     """
     cfg = config or FeatureConfig()
     tracks = scene.tracks
-    targets = np.asarray(agents, dtype=np.int64).reshape(-1)
-    if len(targets) and not tracks.valid[targets, frame].all():
-        bad = int(targets[~tracks.valid[targets, frame]][0])
-        raise ValueError(f"scene {scene.scene_id}: agent {tracks.ids[bad]} is not valid at frame {frame}")
+    row_agent = np.asarray(agents, dtype=np.int64).reshape(-1)
+    row_frame = np.broadcast_to(np.asarray(frames, dtype=np.int64).reshape(-1), row_agent.shape).copy()
+    if len(row_agent) != len(row_frame):
+        raise ValueError(f"compute_features: {len(row_frame)} frames for {len(row_agent)} agents")
+    if len(row_agent) and (row_frame.min() < 0 or row_frame.max() >= tracks.num_frames):
+        raise ValueError(f"scene {scene.scene_id}: frame index outside [0, {tracks.num_frames})")
+    bad = ~tracks.valid[row_agent, row_frame] if len(row_agent) else np.zeros(0, dtype=bool)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(
+            f"scene {scene.scene_id}: agent {tracks.ids[row_agent[k]]} is not valid at frame {row_frame[k]}"
+        )
     ctrl = controls or SceneControls.build(scene.lanes, scene.stop_lines, scene.traffic_lights)
-    all_states = estimate_states(tracks, frame, cfg.kinematics)
-    states = _subset(all_states, targets)
     timing = cfg.timing
-    hist_xy, hist_ok = history_window(tracks, targets, frame, timing)
-    fut_xy, fut_ok = future_window(tracks, targets, frame, timing)
+    # per frame: states of everyone (for the targets and their neighbours)
+    state_parts: list[AgentStates] = []
+    nb_parts: list[Neighbors] = []
+    if (np.diff(row_frame) < 0).any():
+        raise ValueError("compute_features: rows must be sorted by frame")
+    for fr in np.unique(row_frame).tolist():
+        sel = row_agent[row_frame == fr]
+        all_states = estimate_states(tracks, fr, cfg.kinematics)
+        state_parts.append(_subset(all_states, sel))
+        nb_parts.append(closest_neighbors(all_states, sel, cfg.raster.num_neighbors))
+    if state_parts:
+        states, neighbors = _concat_states(state_parts), _concat_neighbors(nb_parts)
+    else:
+        empty = estimate_states(tracks, 0, cfg.kinematics) if tracks.num_frames else None
+        states = _subset(empty, row_agent) if empty is not None else _empty_states()
+        neighbors = closest_neighbors(states, row_agent, cfg.raster.num_neighbors)
+    ts = tracks.timestamps_us[row_frame] if len(row_frame) else np.zeros(0, np.int64)
+    t0 = ts.astype(np.float64)[:, None]
+    tol, gap = timing.match_tolerance_s * 1e6, timing.max_gap_s * 1e6
+    h = timing.history_steps
+    hist_xy, hist_ok = sample_tracks(
+        tracks, row_agent, t0 - 1e6 * timing.history_step_s * np.arange(h, -1, -1)[None, :], tol, gap
+    )
+    fut_xy, fut_ok = sample_tracks(
+        tracks, row_agent, t0 + 1e6 * timing.future_step_s * np.arange(1, timing.future_steps + 1)[None, :], tol, gap
+    )
     rollout = kinematic_rollout(
         states.xy, states.velocity, states.acceleration, timing.rollout_steps, timing.future_step_s
     )
@@ -149,23 +194,22 @@ def compute_frame_features(
         pts = np.concatenate([rollout[goals.actor], fut_xy[goals.actor]], axis=1)  # (P, R + F, 2)
         # labels use the paper's operator exactly; the path-frame features and targets extend the end segments,
         # which is the same inside the path and keeps points past its end invertible (fast actors, short paths)
-        proj = path_from_world(pts, goals.points, goals.valid)
+        proj = path_from_world(fut_xy[goals.actor], goals.points, goals.valid)
         ext = path_from_world(pts, goals.points, goals.valid, extend_ends=True)
         ac = np.stack([ext.along_m, ext.cross_m], axis=-1)
         rollout_ac = ac[:, :r]
         future_ac = np.where(fut_ok[goals.actor][..., None], ac[:, r:], 0.0)
-        cross_future = proj.cross_m[:, r:]
+        cross_future = proj.cross_m
     else:
         rollout_ac = np.zeros((0, r, 2))
         future_ac = np.zeros((0, f, 2))
         cross_future = np.zeros((0, f))
     labels = auto_label(cross_future, fut_ok, goals.path_offsets, cfg.labels)
-    neighbors = closest_neighbors(all_states, targets, cfg.raster.num_neighbors)
-    rasters = path_rasters(goals, neighbors, ctrl, int(tracks.timestamps_us[frame]), cfg.raster)
+    rasters = path_rasters(goals, neighbors, ctrl, ts, cfg.raster)
     return FrameFeatures(
-        frame=frame,
-        timestamp_us=int(tracks.timestamps_us[frame]),
-        agents=targets,
+        frames=row_frame,
+        timestamps_us=ts,
+        agents=row_agent,
         states=states,
         history_xy=hist_xy,
         history_valid=hist_ok,
@@ -180,3 +224,21 @@ def compute_frame_features(
         neighbors=neighbors,
         goal_stats=stats,
     )
+
+
+def _empty_states() -> AgentStates:
+    z1, z2 = np.zeros(0), np.zeros((0, 2))
+    zb = np.zeros(0, dtype=bool)
+    return AgentStates(z2, z1, z2, z2, z1, z1, z1, zb, zb, zb)
+
+
+def compute_frame_features(
+    scene: Scene,
+    frame: int,
+    agents: ArrayLike,
+    config: FeatureConfig | None = None,
+    controls: SceneControls | None = None,
+) -> FrameFeatures:
+    """:func:`compute_features` for A agents at one frame."""
+    targets = np.asarray(agents, dtype=np.int64).reshape(-1)
+    return compute_features(scene, np.full(len(targets), frame, dtype=np.int64), targets, config, controls)

@@ -184,7 +184,7 @@ def path_rasters(
     paths: GoalPaths,
     neighbors: Neighbors,
     controls: SceneControls,
-    timestamp_us: int,
+    timestamp_us: int | NDArray[np.int64],
     config: RasterConfig | None = None,
 ) -> NDArray[np.float32]:
     """Rasters of P goal paths.
@@ -193,7 +193,7 @@ def path_rasters(
         paths: goal paths (with their lane sequences) of A actors.
         neighbors: each actor's closest other actors at the current frame.
         controls: the scene's prepared traffic controls.
-        timestamp_us: current time, for light states.
+        timestamp_us: current time for light states: one for all, or (A,) one per actor.
         config: raster geometry; defaults to the paper's.
 
     Returns:
@@ -276,12 +276,20 @@ def path_rasters(
 
     # traffic lights
     if controls.lights:
-        channel_of_light = np.full(len(controls.lights), -1, dtype=np.int64)  # filled for the lights in use
+        n_actors = len(paths.path_offsets) - 1
+        actor_ts = np.broadcast_to(np.asarray(timestamp_us, dtype=np.int64), (n_actors,))
+        path_ts = actor_ts[paths.actor]
+        cache: dict[tuple[int, int], int] = {}
 
-        def light_channels(light_idx: IntArray) -> IntArray:
-            for g in np.unique(light_idx[channel_of_light[light_idx] < 0]).tolist():
-                channel_of_light[g] = _LIGHT_CHANNEL[controls.lights[g].state_at(timestamp_us)]
-            return channel_of_light[light_idx]
+        def light_channels(light_idx: IntArray, path_idx: IntArray) -> IntArray:
+            """Raster channel of each light at its path's timestamp (states looked up once per pair)."""
+            out = np.empty(len(light_idx), dtype=np.int64)
+            for i, (g, t) in enumerate(zip(light_idx.tolist(), path_ts[path_idx].tolist(), strict=True)):
+                ch = cache.get((g, t))
+                if ch is None:
+                    ch = cache[(g, t)] = int(_LIGHT_CHANNEL[controls.lights[g].state_at(t)])
+                out[i] = ch
+            return out
 
         lane_pos = np.arange(len(paths.lane_index)) - np.repeat(paths.lane_offsets[:-1], np.diff(paths.lane_offsets))
         lane_path = np.repeat(np.arange(n_paths, dtype=np.int64), np.diff(paths.lane_offsets))
@@ -298,7 +306,7 @@ def path_rasters(
             _paint(
                 raster,
                 cfg,
-                light_channels(light_idx),
+                light_channels(light_idx, lane_path[e_rep]),
                 lane_path[e_rep],
                 at,
                 at,
@@ -316,7 +324,7 @@ def path_rasters(
             _paint(
                 raster,
                 cfg,
-                light_channels(controls.free_lights[g_idx]),
+                light_channels(controls.free_lights[g_idx], p_idx),
                 p_idx.astype(np.int64),
                 at,
                 at,

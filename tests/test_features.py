@@ -91,3 +91,26 @@ def test_custom_config_changes_goal_count() -> None:
         from dataclasses import replace
 
         compute_frame_features(replace(scene, tracks=replace(scene.tracks, valid=bad)), 5, [0])
+
+
+def test_rows_from_many_frames_equal_per_frame_features() -> None:
+    from goalnet_data.features import compute_features
+
+    scene = toy_scene(3, 3, num_agents=12, num_frames=30, seed=5)
+    frames = np.repeat([3, 9, 21], 12)
+    agents = np.tile(np.arange(12), 3)
+    batched = compute_features(scene, frames, agents)
+    assert batched.frames.tolist() == frames.tolist()
+    off = batched.goals.path_offsets
+    for i, fr in enumerate([3, 9, 21]):
+        single = compute_frame_features(scene, fr, np.arange(12))
+        rows = slice(off[12 * i], off[12 * (i + 1)])
+        np.testing.assert_array_equal(batched.goals.points[rows], single.goals.points)
+        np.testing.assert_array_equal(batched.rasters[rows], single.rasters)  # lights at each row's own time
+        np.testing.assert_array_equal(batched.labels.followed[rows], single.labels.followed)
+        np.testing.assert_allclose(batched.future_ac[rows], single.future_ac)
+        np.testing.assert_array_equal(batched.history_xy[12 * i : 12 * (i + 1)], single.history_xy)
+    lights = batched.rasters[:, 5:8].sum(axis=(1, 2, 3))
+    assert lights.any()
+    with pytest.raises(ValueError, match="sorted by frame"):
+        compute_features(scene, [5, 3], [0, 1])

@@ -34,11 +34,11 @@ import pyarrow as pa
 
 import goalnet_data
 from goalnet_data.errors import GoalnetError
-from goalnet_data.features import compute_frame_features
+from goalnet_data.features import compute_features
 from goalnet_data.goals import GoalStats
 from goalnet_data.pipeline.config import PipelineConfig
 from goalnet_data.pipeline.progress import Progress
-from goalnet_data.pipeline.rows import concat, frame_rows
+from goalnet_data.pipeline.rows import concat, feature_rows
 from goalnet_data.pipeline.source import SceneSource, SourceScene
 from goalnet_data.pipeline.stats import BuildStats
 from goalnet_data.raster import SceneControls
@@ -71,21 +71,25 @@ class BuildResult:
     resumed_shards: int
 
 
+ROWS_PER_CALL = 384
+"""Rows computed together (across frames): large enough to amortize numpy call overheads, small enough to
+bound the memory of the batched projections."""
+
+
 def scene_table(source_scene: SourceScene, pipeline: PipelineConfig) -> tuple[pa.Table, BuildStats]:
-    """All rows of one scene, and its statistics."""
+    """All rows of one scene (frame order, then agent order), and its statistics."""
     scene = source_scene.scene
     feats = pipeline.features
     controls = SceneControls.build(scene.lanes, scene.stop_lines, scene.traffic_lights)
+    frames, agents = np.nonzero(source_scene.targets)  # row-major: sorted by frame, then agent
     batches = []
     goal_stats = GoalStats()
-    for frame in range(scene.tracks.num_frames):
-        agents = np.flatnonzero(source_scene.targets[frame])
-        if len(agents) == 0:
-            continue
-        f = compute_frame_features(scene, frame, agents, feats, controls)
+    for lo in range(0, len(frames), ROWS_PER_CALL):
+        fr, ag = frames[lo : lo + ROWS_PER_CALL], agents[lo : lo + ROWS_PER_CALL]
+        f = compute_features(scene, fr, ag, feats, controls)
         goal_stats.add(f.goal_stats)
-        parked = scene.tracks.parked[agents, frame]
-        batches.append(frame_rows(scene, f, source_scene.sample_ids[frame], source_scene.split, parked))
+        ids = [source_scene.sample_ids[i] for i in fr.tolist()]
+        batches.append(feature_rows(scene, f, ids, source_scene.split, scene.tracks.parked[ag, fr]))
     table = concat(batches)
     stats = BuildStats(
         truncated_actors=goal_stats.truncated_actors,

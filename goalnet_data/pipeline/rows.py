@@ -24,21 +24,21 @@ def _rotate(vec: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.fl
     return np.stack([c * vec[:, 0] + s * vec[:, 1], -s * vec[:, 0] + c * vec[:, 1]], axis=-1)
 
 
-def frame_rows(
+def feature_rows(
     scene: Scene,
     features: FrameFeatures,
-    sample_id: str,
+    sample_ids: Sequence[str],
     split: str,
     parked: NDArray[np.bool_],
 ) -> pa.RecordBatch:
-    """Rows for every target actor of one frame.
+    """Shard rows for every (frame, agent) row of ``features``.
 
     Args:
         scene: the scene the features come from.
-        features: :func:`goalnet_data.features.compute_frame_features` output.
-        sample_id: the frame's sample id.
+        features: :func:`goalnet_data.features.compute_features` output.
+        sample_ids: (A,) sample id of each row.
         split: split name written into each row.
-        parked: (A,) parked flag of each target at the frame.
+        parked: (A,) parked flag of each row.
 
     Returns:
         A record batch with :data:`goalnet_data.shards.schema.COLUMNS`.
@@ -61,12 +61,12 @@ def frame_rows(
     po = g.path_offsets
     columns: dict[str, pa.Array] = {
         "scene_id": pa.array([scene.scene_id] * n, pa.string()),
-        "sample_id": pa.array([sample_id] * n, pa.string()),
+        "sample_id": pa.array(list(sample_ids), pa.string()),
         "actor_id": pa.array(tracks.ids[f.agents].tolist(), pa.string()),
-        "timestamp_us": pa.array(np.full(n, f.timestamp_us, np.int64)),
+        "timestamp_us": pa.array(np.asarray(f.timestamps_us, dtype=np.int64)),
         "map_name": pa.array([scene.map_name] * n, pa.string()),
         "split": pa.array([split] * n, pa.string()),
-        "frame_index": pa.array(np.full(n, f.frame, np.int32)),
+        "frame_index": pa.array(np.asarray(f.frames, dtype=np.int32)),
         "world_from_actor": fixed_tensor(pose, pa.float64()),
         "category": pa.array(tracks.category[f.agents].astype(np.int8)),
         "category_name": pa.array(names, pa.string()),
