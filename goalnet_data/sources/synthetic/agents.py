@@ -71,8 +71,17 @@ class SampledVehicles:
     max_speed_mps: Array
 
 
-def sample_vehicles(rng: np.random.Generator, n: int, ego: bool = False) -> SampledVehicles:
-    """``n`` vehicles drawn from :data:`VEHICLE_CLASSES` (the ego, if ``ego``, is always a car)."""
+def sample_vehicles(
+    rng: np.random.Generator, n: int, ego: bool = False, ego_size_m: tuple[float, float] | None = None
+) -> SampledVehicles:
+    """``n`` vehicles drawn from :data:`VEHICLE_CLASSES`.
+
+    Args:
+        rng: random source.
+        n: how many.
+        ego: vehicle 0 is the ego, always a car ...
+        ego_size_m: ... of this ``(length, width)`` when given.
+    """
     w = np.array([c.share for c in VEHICLE_CLASSES])
     kinds = rng.choice(len(VEHICLE_CLASSES), size=n, p=w / w.sum())
     if ego and n:
@@ -85,10 +94,13 @@ def sample_vehicles(rng: np.random.Generator, n: int, ego: bool = False) -> Samp
         out: Array = lo + (hi - lo) * rng.random(n)
         return out
 
+    length, width = draw("length_m"), draw("width_m")
+    if ego and n and ego_size_m is not None:
+        length[0], width[0] = ego_size_m
     return SampledVehicles(
         category=np.array([c.category for c in cls], dtype=np.str_),
-        length_m=draw("length_m"),
-        width_m=draw("width_m"),
+        length_m=length,
+        width_m=width,
         height_m=draw("height_m"),
         speed_factor=draw("speed_factor"),
         accel_mps2=draw("accel_mps2"),

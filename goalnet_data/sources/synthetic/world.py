@@ -281,8 +281,7 @@ class _SceneMaker:
                     starts.append((int(lane), s))
                 s += 11.0 + float(rng.exponential(30.0 / density))
         n = 1 + len(starts)
-        veh = sample_vehicles(rng, n, ego=True)
-        veh.length_m[0], veh.width_m[0] = EGO_SIZE_M
+        veh = sample_vehicles(rng, n, ego=True, ego_size_m=EGO_SIZE_M)
         routes = [ego_route]
         for k, (lane, s) in enumerate(starts, start=1):
             need = min(float(veh.max_speed_mps[k]), 15.0) * duration + 20.0
