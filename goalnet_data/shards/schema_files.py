@@ -13,11 +13,14 @@ from pathlib import Path
 from typing import Any
 
 from goalnet_data.shards import schema as shard_schema
+from goalnet_data.sources.mcap import contract as mcap_contract
 
 SCHEMAS_DIR = Path(__file__).resolve().parents[2] / "schemas"
 
 GENERATORS: dict[str, Callable[[], dict[str, Any]]] = {
     "actor_sample.schema.json": shard_schema.describe,
+    "mcap_lane_map.schema.json": mcap_contract.lane_map_schema,
+    "mcap_traffic_light_states.schema.json": mcap_contract.traffic_light_states_schema,
 }
 """File name in schemas/ -> function returning its JSON content."""
 
