@@ -301,33 +301,90 @@ def load_tables(dataroot: str | Path, version: str, chunk_chars: int = DEFAULT_C
     )
 
 
-class _AnnotationBatches:
-    """Accumulates annotation fields in batches of plain lists, flushed to numpy arrays."""
+class _Column:
+    """A growable array written batch by batch.
 
-    def __init__(self) -> None:
-        keys = ("token", "sample", "instance", "geom", "attr", "prev", "next")
-        self.cols: dict[str, list[Any]] = {k: [] for k in keys}
-        self.done: dict[str, list[NDArray[Any]]] = {k: [] for k in self.cols}
+    The capacity starts at a size hint (over-estimating is free: numpy's large ``np.empty`` pages are only
+    resident once written) and doubles when exceeded. No per-batch arrays are kept, because freed small
+    arrays are not returned to the operating system and would double the peak resident size.
+    """
+
+    def __init__(self, dtype: Any, capacity: int, width: int = 0) -> None:
+        self.data: NDArray[Any] = np.empty((capacity, width) if width else capacity, dtype=dtype)
+        self.n = 0
+
+    def extend(self, values: NDArray[Any]) -> None:
+        need = self.n + len(values)
+        data = self.data
+        if data.dtype.kind == "S" and values.dtype.itemsize > data.dtype.itemsize:
+            data = data.astype(values.dtype)  # a token longer than any before: widen (hand-made data only)
+        if need > len(data):
+            grown = np.empty((max(need, 2 * len(data)), *data.shape[1:]), dtype=data.dtype)
+            grown[: self.n] = data[: self.n]
+            data = grown
+        data[self.n : need] = values
+        self.data = data
+        self.n = need
+
+    def view(self) -> NDArray[Any]:
+        return self.data[: self.n]
+
+
+class _AnnotationBatches:
+    """Accumulates annotation fields in batches of plain lists, packed into growable columns.
+
+    ``prev`` / ``next`` are kept as 64-bit string hashes (``links="hash"``, 16 bytes per annotation) or as
+    the token bytes (``links="exact"``, 64 bytes); see :func:`_load_annotations`.
+    """
+
+    def __init__(self, links: str, capacity: int) -> None:
+        self.links = links
+        self.cols: dict[str, list[Any]] = {k: [] for k in ("token", "sample", "instance", "attr", "prev", "next")}
         self.geom = array.array("d")
+        link_dtype = np.int64 if links == "hash" else "S32"
+        self.done: dict[str, _Column] = {
+            "token": _Column("S32", capacity),
+            "prev": _Column(link_dtype, capacity),
+            "next": _Column(link_dtype, capacity),
+            "sample": _Column(np.int32, capacity),
+            "instance": _Column(np.int32, capacity),
+            "attr": _Column(np.uint64, capacity),
+            "geom": _Column(np.float64, capacity, width=10),
+        }
 
     def flush(self) -> None:
         c = self.cols
         if not c["token"]:
             return
-        self.done["token"].append(np.array(c["token"], dtype=np.bytes_))
-        self.done["prev"].append(np.array(c["prev"], dtype=np.bytes_))
-        self.done["next"].append(np.array(c["next"], dtype=np.bytes_))
-        self.done["sample"].append(np.array(c["sample"], dtype=np.int32))
-        self.done["instance"].append(np.array(c["instance"], dtype=np.int32))
-        self.done["geom"].append(np.frombuffer(self.geom, dtype=np.float64).copy().reshape(-1, 10))
+        link_dtype = np.int64 if self.links == "hash" else np.bytes_
+        self.done["token"].extend(np.array(c["token"], dtype=np.bytes_))
+        self.done["prev"].extend(np.array(c["prev"], dtype=link_dtype))
+        self.done["next"].extend(np.array(c["next"], dtype=link_dtype))
+        self.done["sample"].extend(np.array(c["sample"], dtype=np.int32))
+        self.done["instance"].extend(np.array(c["instance"], dtype=np.int32))
+        self.done["attr"].extend(np.array(c["attr"], dtype=np.uint64))
+        self.done["geom"].extend(np.frombuffer(self.geom, dtype=np.float64).reshape(-1, 10))
         self.geom = array.array("d")
-        self.done["attr"].append(np.array(c["attr"], dtype=np.uint64))
         for v in c.values():
             v.clear()
 
     def concat(self, key: str, empty: NDArray[Any]) -> NDArray[Any]:
-        parts = self.done.pop(key)
-        return np.concatenate(parts) if parts else empty
+        """The filled part of a column (``empty`` when there are no rows)."""
+        col = self.done.pop(key)
+        return col.view() if col.n else empty
+
+
+def _token_hashes(tokens: NDArray[np.bytes_]) -> NDArray[np.int64]:
+    """Python string hashes of the tokens (as ``hash(token)`` gave while parsing), in blocks."""
+    out = np.empty(len(tokens), dtype=np.int64)
+    block = 1 << 16
+    for lo in range(0, len(tokens), block):
+        out[lo : lo + block] = [hash(t.decode()) for t in tokens[lo : lo + block]]
+    return out
+
+
+class _HashCollision(Exception):
+    """Two different annotation tokens share a 64-bit hash: redo the links with exact tokens."""
 
 
 def _load_annotations(
@@ -337,8 +394,31 @@ def _load_annotations(
     instance_index: dict[str, int],
     attribute_index: dict[str, int],
 ) -> AnnotationTable:
-    acc = _AnnotationBatches()
+    """Stream ``sample_annotation.json`` into an :class:`AnnotationTable`.
+
+    ``prev`` / ``next`` tokens are first resolved through 64-bit hashes of the token strings, which keeps
+    them at 16 bytes per annotation; if two distinct annotation tokens share a hash (or hash to the
+    "none" value 0), the file is read a second time with exact token bytes. Peak memory is about
+    150-250 bytes per annotation (a fifth to a quarter of the JSON text).
+    """
+    try:
+        return _load_annotations_pass(path, chunk_chars, sample_index, instance_index, attribute_index, "hash")
+    except _HashCollision:
+        logger.warning("%s: token hash collision; re-reading with exact prev/next tokens", path)
+        return _load_annotations_pass(path, chunk_chars, sample_index, instance_index, attribute_index, "exact")
+
+
+def _load_annotations_pass(
+    path: Path,
+    chunk_chars: int,
+    sample_index: dict[str, int],
+    instance_index: dict[str, int],
+    attribute_index: dict[str, int],
+    links: str,
+) -> AnnotationTable:
+    acc = _AnnotationBatches(links, capacity=path.stat().st_size // 250 + 1024)
     c = acc.cols
+    by_hash = links == "hash"
     rd = RecordReader(path)
     for i, rec in enumerate(iter_json_list(path, chunk_chars)):
         try:  # fast path; any surprise is diagnosed field by field below
@@ -356,7 +436,6 @@ def _load_annotations(
             if (
                 not isinstance(tok, str)
                 or not tok
-                or len(geom) != 10
                 or not isinstance(prev, str)
                 or not isinstance(nxt, str)
                 or not all(type(g) in (float, int) for g in geom)
@@ -370,8 +449,12 @@ def _load_annotations(
         c["instance"].append(n_i)
         acc.geom.extend(geom)
         c["attr"].append(mask)
-        c["prev"].append(prev.encode())
-        c["next"].append(nxt.encode())
+        if by_hash:
+            c["prev"].append(hash(prev) if prev else 0)
+            c["next"].append(hash(nxt) if nxt else 0)
+        else:
+            c["prev"].append(prev.encode())
+            c["next"].append(nxt.encode())
         if len(c["token"]) >= _BATCH:
             acc.flush()
     acc.flush()
@@ -382,15 +465,39 @@ def _load_annotations(
         row, col = (int(v) for v in np.argwhere(bad)[0])
         field = ("translation", "size", "rotation")[0 if col < 3 else (1 if col < 6 else 2)]
         raise SourceFormatError(str(path), tokens[row].decode(), field, f"non-finite value {geom_all[row, col]}")
-    order = np.argsort(tokens, kind="stable")
-    sorted_tokens = tokens[order]
-    if len(tokens) > 1 and (sorted_tokens[1:] == sorted_tokens[:-1]).any():
-        k = int(np.argmax(sorted_tokens[1:] == sorted_tokens[:-1]))
-        raise SourceFormatError(str(path), sorted_tokens[k].decode(), "token", "duplicate token")
-    links = {}
+    none_key: Any
+    if by_hash:
+        keys = _token_hashes(tokens)
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        del keys
+        same = np.flatnonzero(sorted_keys[1:] == sorted_keys[:-1])
+        for k in same[:1]:
+            if tokens[order[k]] == tokens[order[k + 1]]:
+                raise SourceFormatError(str(path), tokens[order[k]].decode(), "token", "duplicate token")
+        if len(same) or (sorted_keys == 0).any():
+            raise _HashCollision
+        none_key = np.int64(0)
+    else:
+        order = np.argsort(tokens, kind="stable")
+        sorted_keys = tokens[order]
+        dup = np.flatnonzero(sorted_keys[1:] == sorted_keys[:-1])
+        if len(dup):
+            raise SourceFormatError(str(path), sorted_keys[dup[0]].decode(), "token", "duplicate token")
+        none_key = b""
+    resolved = {}
     for key in ("prev", "next"):
-        ref = acc.concat(key, np.zeros(0, dtype="S1"))
-        links[key] = _resolve(ref, tokens, sorted_tokens, order, path, key)
+        ref = acc.concat(key, np.zeros(0, dtype=np.int64 if by_hash else "S1"))
+        resolved_out = np.full(len(ref), -1, dtype=np.int32)
+        bad_ref = _resolve(ref, none_key, sorted_keys, order, resolved_out)
+        if bad_ref >= 0:
+            value = _field_of_record(path, chunk_chars, bad_ref, key)
+            raise SourceFormatError(
+                str(path), tokens[bad_ref].decode(), key, f"dangling token {value!r}: no such sample_annotation"
+            )
+        resolved[key] = resolved_out
+        del ref
+    del sorted_keys, order
     sample = acc.concat("sample", np.zeros(0, np.int32))
     instance = acc.concat("instance", np.zeros(0, np.int32))
     _check_unique_pairs(sample, instance, tokens, path)
@@ -398,37 +505,41 @@ def _load_annotations(
         token=tokens,
         sample=sample,
         instance=instance,
-        translation=np.ascontiguousarray(geom_all[:, 0:3]),
-        size=np.ascontiguousarray(geom_all[:, 3:6]),
-        rotation=np.ascontiguousarray(geom_all[:, 6:10]),
+        translation=geom_all[:, 0:3],
+        size=geom_all[:, 3:6],
+        rotation=geom_all[:, 6:10],
         attributes=acc.concat("attr", np.zeros(0, np.uint64)),
-        prev=links["prev"],
-        next=links["next"],
+        prev=resolved["prev"],
+        next=resolved["next"],
     )
 
 
 def _resolve(
-    ref: NDArray[np.bytes_],
-    tokens: NDArray[np.bytes_],
-    sorted_tokens: NDArray[np.bytes_],
-    order: NDArray[np.intp],
-    path: Path,
-    field: str,
-) -> NDArray[np.int32]:
-    out = np.full(len(ref), -1, dtype=np.int32)
-    has = ref != b""
+    ref: NDArray[Any], none_key: Any, sorted_keys: NDArray[Any], order: NDArray[np.intp], out: NDArray[np.int32]
+) -> int:
+    """Write the annotation index of each reference into ``out`` (-1 for none).
+
+    Returns:
+        -1, or the index of the first record whose reference names no annotation.
+    """
+    has = ref != none_key
     if not has.any():
-        return out
-    pos = np.searchsorted(sorted_tokens, ref[has])
-    pos_c = np.minimum(pos, len(sorted_tokens) - 1)
-    found = sorted_tokens[pos_c] == ref[has]
+        return -1
+    wanted = ref[has]
+    pos = np.minimum(np.searchsorted(sorted_keys, wanted), len(sorted_keys) - 1)
+    found = sorted_keys[pos] == wanted
     if not found.all():
-        k = int(np.flatnonzero(has)[int(np.argmin(found))])
-        raise SourceFormatError(
-            str(path), tokens[k].decode(), field, f"dangling token {ref[k].decode()!r}: no such sample_annotation"
-        )
-    out[has] = order[pos_c].astype(np.int32)
-    return out
+        return int(np.flatnonzero(has)[int(np.argmin(found))])
+    out[has] = order[pos].astype(np.int32)
+    return -1
+
+
+def _field_of_record(path: Path, chunk_chars: int, index: int, field: str) -> Any:
+    """Re-read one field of record ``index`` (for error messages after the links were hashed)."""
+    for i, rec in enumerate(iter_json_list(path, chunk_chars)):
+        if i == index:
+            return rec.get(field) if isinstance(rec, dict) else None
+    return None
 
 
 def _check_unique_pairs(
