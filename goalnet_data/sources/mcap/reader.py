@@ -136,10 +136,11 @@ def read_log(
     decoders: dict[int, Callable[[bytes], Any] | None] = {}
     role_of: dict[int, str | None] = {}
     map_topics = {ch.topic for ch in roles.get(Role.LANE_MAP, [])}
+    light_topics = {ch.topic for ch in roles.get(Role.LIGHT_STATES, [])}
     n = 0
     with open_log(p) as fh:
         try:
-            for schema, channel, message in _iter_messages(p, fh, probe, wanted_topics, map_topics, win):
+            for schema, channel, message in _iter_messages(p, fh, probe, wanted_topics, map_topics, light_topics, win):
                 n += 1
                 name = schema.name if schema is not None else ""
                 role = role_of.get(channel.id, "?")
@@ -188,12 +189,19 @@ def read_log(
 
 
 def _iter_messages(
-    path: str, fh: io.BufferedReader, probe: LogProbe, topics: set[str], map_topics: set[str], win: TimeWindow
+    path: str,
+    fh: io.BufferedReader,
+    probe: LogProbe,
+    topics: set[str],
+    untimed: set[str],
+    until_end: set[str],
+    win: TimeWindow,
 ) -> Iterator[tuple[Any, Any, Any]]:
     """(schema, channel, message) of the wanted topics, in file order.
 
-    Through the index, the lane-map topics are read first without a time range, then the other topics over the
-    union of the window's ranges (only the chunks that overlap it are read).
+    Through the index, the ``untimed`` topics (lane map) are read first without a time range, then the
+    ``until_end`` topics (light states) up to the window's end, then the others over the union of the window's
+    ranges: only the chunks that overlap a range are read.
     """
     if not topics:
         return
@@ -201,22 +209,24 @@ def _iter_messages(
         from mcap.reader import SeekingReader
 
         reader = SeekingReader(fh, validate_crcs=True)
-        if map_topics:
-            yield from reader.iter_messages(topics=sorted(map_topics), log_time_order=False)
-        rest = sorted(topics - map_topics)
-        if not rest:
-            return
+        params = inspect.signature(reader.iter_messages).parameters
+
+        def span(start: int | None, end: int | None) -> dict[str, Any]:
+            if "starting_at" in params:
+                return {"starting_at": start, "ending_before": end}
+            return {"start_time": start, "end_time": end}  # pragma: no cover - mcap < 1.5
+
         starts = [win.objects[0], win.transforms[0]]
         ends = [win.objects[1], win.transforms[1]]
         start = None if None in starts else min(s for s in starts if s is not None)
         end = None if None in ends else max(e for e in ends if e is not None)
-        params = inspect.signature(reader.iter_messages).parameters
-        rng: dict[str, Any] = (
-            {"starting_at": start, "ending_before": end}
-            if "starting_at" in params
-            else {"start_time": start, "end_time": end}
-        )
-        yield from reader.iter_messages(topics=rest, log_time_order=False, **rng)
+        for group, rng in (
+            (untimed, span(None, None)),
+            (until_end - untimed, span(None, win.objects[1])),
+            (topics - untimed - until_end, span(start, end)),
+        ):
+            if group:
+                yield from reader.iter_messages(topics=sorted(group), log_time_order=False, **rng)
         return
     from mcap.records import Channel, Message, Schema
 
