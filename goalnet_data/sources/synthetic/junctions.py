@@ -121,7 +121,7 @@ class JunctionBuilder:
                 ap.arterial = abs(math.sin(ap.angle - aps[0].angle)) < 0.5
         if control == Control.SIGNAL:
             n_ph = max(phases.values()) + 1
-            green = float(self.rng.uniform(15.0, 28.0))
+            green = float(self.rng.uniform(12.0, 22.0) if n_ph <= 2 else self.rng.uniform(9.0, 14.0))
             self.cycles.append((float(self.rng.uniform(0.0, 60.0)), green, 3.0, 1.5, float(n_ph)))
         else:
             self.cycles.append(())

@@ -30,7 +30,7 @@ from goalnet_data.sources.synthetic.simmap import SimMap
 
 Array = NDArray[np.float64]
 
-DEADLOCK_S = 12.0
+DEADLOCK_S = 8.0
 LOOKAHEAD_POINTS = 110
 COMFORT_DECEL_MPS2 = 2.0
 
@@ -210,10 +210,15 @@ def simulate(
                 # already reserved: try to reserve the next item too when it follows directly
                 continue
             d = e - (s[i] + half[i])
-            request = max(v[i] * v[i] / (2 * COMFORT_DECEL_MPS2) + 12.0, 22.0)
+            request = max(v[i] * v[i] / 6.0 + 5.0, 10.0)
             if d > request:
                 continue
             if lead_gap[i] < d:
+                gate_gap[i] = d - 0.5
+                continue
+            # don't block the box: enter only if there is room behind a slow leader beyond the item
+            room = d + float(sm.length_m[lane]) + 2 * half[i] + 1.0
+            if lead_gap[i] < room and lead_v[i] < 2.0:
                 gate_gap[i] = d - 0.5
                 continue
             closed = False

@@ -279,7 +279,7 @@ class _SceneMaker:
             while s < hi:
                 if not (lane == ego_lane and abs(s - ego_s) < 14.0):
                     starts.append((int(lane), s))
-                s += 11.0 + float(rng.exponential(30.0 / density))
+                s += 14.0 + float(rng.exponential(42.0 / density))
         n = 1 + len(starts)
         veh = sample_vehicles(rng, n, ego=True, ego_size_m=EGO_SIZE_M)
         routes = [ego_route]
