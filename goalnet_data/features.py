@@ -194,12 +194,22 @@ def compute_features(
         pts = np.concatenate([rollout[goals.actor], fut_xy[goals.actor]], axis=1)  # (P, R + F, 2)
         # labels use the paper's operator exactly; the path-frame features and targets extend the end segments,
         # which is the same inside the path and keeps points past its end invertible (fast actors, short paths)
-        proj = path_from_world(fut_xy[goals.actor], goals.points, goals.valid)
         ext = path_from_world(pts, goals.points, goals.valid, extend_ends=True)
         ac = np.stack([ext.along_m, ext.cross_m], axis=-1)
         rollout_ac = ac[:, :r]
         future_ac = np.where(fut_ok[goals.actor][..., None], ac[:, r:], 0.0)
-        cross_future = proj.cross_m
+        # where the extended operator's closest point lies on the path itself it is also the paper's (clamping
+        # only makes the end segments farther); only points projecting past an end need the paper's operator
+        seg = np.diff(goals.points, axis=1)
+        length = np.where(goals.valid[:, 1:], np.hypot(seg[..., 0], seg[..., 1]), 0.0).sum(axis=1)
+        along_f = ext.along_m[:, r:]
+        cross_future = ext.cross_m[:, r:].copy()
+        past = (along_f < 0.0) | (along_f > length[:, None])
+        p_idx, t_idx = np.nonzero(past)
+        if len(p_idx):
+            paper = path_from_world(fut_xy[goals.actor[p_idx], t_idx][:, None, :], goals.points[p_idx],
+                                    goals.valid[p_idx])  # fmt: skip
+            cross_future[p_idx, t_idx] = paper.cross_m[:, 0]
     else:
         rollout_ac = np.zeros((0, r, 2))
         future_ac = np.zeros((0, f, 2))

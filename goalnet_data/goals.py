@@ -200,11 +200,14 @@ def propose_goals(
     stats = GoalStats(actors=len(xy))
     per_actor_seqs: list[list[list[int]]] = []
     per_actor_start: list[list[float]] = []
+    query, near_all = graph.lanes_within_many(xy, cfg.search_radius_m)
+    bounds = np.searchsorted(query, np.arange(len(xy) + 1))
+    lanes_all, along_all = near_all.indices.tolist(), near_all.along_m.tolist()
     for a in range(len(xy)):
-        near = graph.lanes_within(xy[a, 0], xy[a, 1], cfg.search_radius_m)
         seqs: list[list[int]] = []
         starts: list[float] = []
-        for lane, along in zip(near.indices.tolist(), near.along_m.tolist(), strict=True):
+        lo, hi = int(bounds[a]), int(bounds[a + 1])
+        for lane, along in zip(lanes_all[lo:hi], along_all[lo:hi], strict=True):
             if not allowed[lane]:
                 continue
             if cfg.heading_filter_rad is not None:

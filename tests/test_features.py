@@ -114,3 +114,20 @@ def test_rows_from_many_frames_equal_per_frame_features() -> None:
     assert lights.any()
     with pytest.raises(ValueError, match="sorted by frame"):
         compute_features(scene, [5, 3], [0, 1])
+
+
+def test_label_cross_track_is_the_papers_operator() -> None:
+    # the labels' max |c| must use the clamped (paper) projection, also for points past a path's end
+    from goalnet_data.features import compute_features
+
+    scene = toy_scene(3, 3, num_agents=20, num_frames=40, seed=2)
+    frames = np.repeat(np.arange(0, 28, 3), 20)
+    f = compute_features(scene, frames, np.tile(np.arange(20), len(frames) // 20))
+    g = f.goals
+    paper = path_from_world(f.future_xy[g.actor], g.points, g.valid)
+    c = np.where(f.future_valid[g.actor], np.abs(paper.cross_m), -np.inf).max(axis=1)
+    ok = f.labels.label_valid[g.actor]
+    np.testing.assert_allclose(f.labels.max_cross_track_m[ok], c[ok], atol=1e-9)
+    ext = path_from_world(f.future_xy[g.actor], g.points, g.valid, extend_ends=True)
+    past = (np.abs(ext.along_m - paper.along_m) > 1.0) & f.future_valid[g.actor]
+    assert past.any()  # some futures do run past a path end, where the two operators differ

@@ -246,6 +246,10 @@ class LaneGraph:
         """
         return self._grid.query(x, y, radius_m)
 
+    def lanes_within_many(self, xy: ArrayLike, radius_m: float) -> tuple[IntArray, NearbyPolylines]:
+        """:meth:`lanes_within` for (R, 2) points at once: ``(query index (K,), results)``, sorted by query."""
+        return self._grid.query_many(np.asarray(xy, dtype=np.float64), radius_m)
+
     def heading_at(self, i: int, along_m: float) -> float:
         """Direction of lane ``i``'s centerline (rad) at arc length ``along_m`` (clamped to the lane)."""
         lo, hi = int(self.offsets[i]), int(self.offsets[i + 1])

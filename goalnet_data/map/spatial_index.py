@@ -77,6 +77,7 @@ class SegmentGrid:
         self._cell_segments = seg_rep[order]
         cell_keys, cell_start = np.unique(keys, return_index=True)
         cell_end = np.append(cell_start[1:], len(keys))
+        self._cell_keys, self._cell_start, self._cell_end = cell_keys, cell_start, cell_end
         segs = self._cell_segments
         self._cells: dict[int, IntArray] = {
             int(k): segs[a:b]
@@ -129,7 +130,7 @@ class SegmentGrid:
             return NearbyPolylines(np.zeros(0, dtype=np.int64), empty, empty)
         a, v = self._a[seg], self._v[seg]
         dx, dy = x - a[:, 0], y - a[:, 1]
-        t = np.clip((dx * v[:, 0] + dy * v[:, 1]) / self._len2[seg], 0.0, 1.0)
+        t = np.minimum(np.maximum((dx * v[:, 0] + dy * v[:, 1]) / self._len2[seg], 0.0), 1.0)
         ex, ey = dx - t * v[:, 0], dy - t * v[:, 1]
         dist = np.sqrt(ex * ex + ey * ey)
         hit = dist <= radius_m
@@ -146,3 +147,55 @@ class SegmentGrid:
         seg, dist, t = seg[first], dist[first], t[first]
         along = self._seg_cum[seg] + t * np.sqrt(self._len2[seg])
         return NearbyPolylines(poly[first], dist, along)
+
+    def query_many(self, xy: Array, radius_m: float) -> tuple[IntArray, NearbyPolylines]:
+        """:meth:`query` for many points at once.
+
+        Args:
+            xy: (R, 2) query points.
+            radius_m: search radius, >= 0.
+
+        Returns:
+            ``(point, nearby)``: (K,) int64 query index of each result and the results, sorted by query point,
+            then polyline index; each (point, polyline) pair once, as :meth:`query` gives it.
+        """
+        if not radius_m >= 0:
+            raise ValueError(f"SegmentGrid.query_many: radius_m must be >= 0, got {radius_m}")
+        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        empty = (np.zeros(0, dtype=np.int64), NearbyPolylines(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)))
+        if len(pts) == 0 or len(self._cell_keys) == 0:
+            return empty
+        cs = self.cell_size_m
+        lo = np.floor((pts - radius_m) / cs).astype(np.int64)
+        hi = np.floor((pts + radius_m) / cs).astype(np.int64)
+        nx, ny = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
+        n_cells = nx * ny
+        q_rep = np.repeat(np.arange(len(pts), dtype=np.int64), n_cells)
+        local = np.arange(len(q_rep), dtype=np.int64) - np.repeat(np.cumsum(n_cells) - n_cells, n_cells)
+        keys = self._key(lo[q_rep, 0] + local // ny[q_rep], lo[q_rep, 1] + local % ny[q_rep])
+        pos = np.minimum(np.searchsorted(self._cell_keys, keys), len(self._cell_keys) - 1)
+        found = self._cell_keys[pos] == keys
+        q_rep, pos = q_rep[found], pos[found]
+        counts = self._cell_end[pos] - self._cell_start[pos]
+        q_seg = np.repeat(q_rep, counts)
+        first = np.repeat(self._cell_start[pos] - (np.cumsum(counts) - counts), counts)
+        seg = self._cell_segments[first + np.arange(len(q_seg), dtype=np.int64)]
+        if len(seg) == 0:
+            return empty
+        pair = np.unique(q_seg * np.int64(len(self._a)) + seg)  # a segment can sit in several cells of a query
+        q_seg, seg = pair // len(self._a), pair % len(self._a)
+        a, v = self._a[seg], self._v[seg]
+        dx, dy = pts[q_seg, 0] - a[:, 0], pts[q_seg, 1] - a[:, 1]
+        t = np.minimum(np.maximum((dx * v[:, 0] + dy * v[:, 1]) / self._len2[seg], 0.0), 1.0)
+        ex, ey = dx - t * v[:, 0], dy - t * v[:, 1]
+        dist = np.sqrt(ex * ex + ey * ey)
+        hit = dist <= radius_m
+        q_seg, seg, dist, t = q_seg[hit], seg[hit], dist[hit], t[hit]
+        poly = self._seg_poly[seg]
+        order = np.lexsort((seg, dist, poly, q_seg))
+        q_seg, poly, seg, dist, t = q_seg[order], poly[order], seg[order], dist[order], t[order]
+        keep = np.ones(len(poly), dtype=bool)
+        keep[1:] = (poly[1:] != poly[:-1]) | (q_seg[1:] != q_seg[:-1])
+        seg, dist, t = seg[keep], dist[keep], t[keep]
+        along = self._seg_cum[seg] + t * np.sqrt(self._len2[seg])
+        return q_seg[keep], NearbyPolylines(poly[keep], dist, along)

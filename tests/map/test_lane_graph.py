@@ -120,3 +120,19 @@ def test_traffic_light_state_over_time() -> None:
         TrafficLight("l", [0, 0], (), np.array([1]), np.array([9]))
     with pytest.raises(ValueError, match="polygon"):
         StopLine("s", np.zeros((2, 3)), StopLineType.STOP_SIGN)
+
+
+def test_batched_query_equals_single_queries() -> None:
+    graph = grid_city(3, 3).graph()
+    rng = np.random.default_rng(1)
+    lo, hi = graph.points.min(0) - 5, graph.points.max(0) + 5
+    pts = np.concatenate([rng.uniform(lo, hi, (150, 2)), graph.points[rng.integers(len(graph.points), size=150)]])
+    for r in (0.0, 2.0, 9.0):
+        query, near = graph.lanes_within_many(pts, r)
+        assert (np.diff(query) >= 0).all()
+        for i, (x, y) in enumerate(pts):
+            single = graph.lanes_within(x, y, r)
+            sel = query == i
+            assert near.indices[sel].tolist() == single.indices.tolist()
+            np.testing.assert_array_equal(near.distance_m[sel], single.distance_m)
+            np.testing.assert_array_equal(near.along_m[sel], single.along_m)
