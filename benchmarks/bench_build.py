@@ -50,7 +50,7 @@ def build(dataroot: Path, out: Path, workers: int, version: str) -> tuple[float,
         "print(r.rows, time.perf_counter() - t)"
     )
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    wall, rss, out_text = run_measured([sys.executable, "-c", code], env)
+    _, rss, out_text = run_measured([sys.executable, "-c", code], env)
     rows, seconds = out_text.split()
     return float(seconds), rss, int(rows)
 
