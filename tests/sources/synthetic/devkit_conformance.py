@@ -77,6 +77,17 @@ def main() -> int:
             got_a = np.asarray(got, dtype=float).reshape(-1, 2) if len(got) else np.zeros((0, 2))
             if got_a.shape != want_a.shape or not np.allclose(got_a, want_a, atol=1e-9, rtol=0):
                 errors.append(f"{name} of {inst}_{sample}: devkit {got_a.tolist()} != generator {want_a.tolist()}")
+        local = helper.get_future_for_agent(inst, sample, 6, in_agent_frame=True)
+        want_l = np.asarray(q["future_local"], dtype=float).reshape(-1, 2)
+        got_l = np.asarray(local, dtype=float).reshape(-1, 2) if len(local) else np.zeros((0, 2))
+        if got_l.shape != want_l.shape or not np.allclose(got_l, want_l, atol=1e-6, rtol=0):
+            errors.append(f"agent-frame future of {inst}_{sample} differs")
+        speed = helper.get_velocity_for_agent(inst, sample)
+        if q["speed"] is None:
+            if not np.isnan(speed):
+                errors.append(f"velocity of {inst}_{sample}: devkit {speed}, generator none")
+        elif not np.isclose(speed, q["speed"], atol=1e-9, rtol=1e-9):
+            errors.append(f"velocity of {inst}_{sample}: devkit {speed}, generator {q['speed']}")
         n_future += len(fut)
         n_past += len(past)
         if helper.get_map_name_from_sample_token(sample) != expected["map_name"]:

@@ -46,6 +46,26 @@ def helper_window(ts: np.ndarray, valid: np.ndarray, xy: np.ndarray, k: int, sec
     return out
 
 
+def devkit_agent_frame(points: np.ndarray, origin: np.ndarray, yaw: float) -> list:
+    """The devkit's agent frame: +y along the heading, +x to the right (PredictHelper in_agent_frame=True)."""
+    theta = np.pi / 2 - yaw
+    c, s = np.cos(theta), np.sin(theta)
+    d = points - origin
+    return np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], axis=-1).tolist()
+
+
+def backward_speed(ts: np.ndarray, valid: np.ndarray, xy: np.ndarray, k: int) -> float | None:
+    """PredictHelper.get_velocity_for_agent: speed to the previous annotation (None: NaN in the devkit)."""
+    prev = np.flatnonzero(valid[:k])
+    if not len(prev):
+        return None
+    p = int(prev[-1])
+    dt = 1e-6 * int(ts[k]) - 1e-6 * int(ts[p])  # as the devkit: absolute seconds, then the difference
+    if dt > 1.5:
+        return None
+    return float(np.linalg.norm(xy[k] - xy[p]) / dt)
+
+
 def expected_of(world: World, prediction: dict[str, list[str]], rng: np.random.Generator) -> dict[str, Any]:
     net = world.network
     incoming: dict[str, list[str]] = {lane.id: [] for lane in net.lanes}
@@ -65,12 +85,15 @@ def expected_of(world: World, prediction: dict[str, list[str]], rng: np.random.G
         chosen = [picks[int(i)] for i in rng.choice(len(picks), size=min(60, len(picks)), replace=False)]
         for a, k in chosen:
             xy = tr.xy()[a]
+            future = helper_window(tr.timestamps_us, tr.valid[a], xy, k, 6.0, +1)
             queries.append(
                 {
                     "instance": str(tr.ids[a]),
                     "sample": samples[k],
-                    "future": helper_window(tr.timestamps_us, tr.valid[a], xy, k, 6.0, +1),
+                    "future": future,
+                    "future_local": devkit_agent_frame(np.asarray(future).reshape(-1, 2), xy[k], float(tr.yaw[a, k])),
                     "past": helper_window(tr.timestamps_us, tr.valid[a], xy, k, 2.0, -1),
+                    "speed": backward_speed(tr.timestamps_us, tr.valid[a], xy, k),
                 }
             )
     splits: dict[str, list[str]] = {"train": [], "train_val": [], "val": []}
