@@ -43,7 +43,7 @@ from goalnet_data.pipeline.source import SceneSource, SourceScene
 from goalnet_data.pipeline.stats import BuildStats
 from goalnet_data.raster import SceneControls
 from goalnet_data.shards import schema as S
-from goalnet_data.shards.io import atomic_write_json, sha256_file, write_ipc
+from goalnet_data.shards.io import ShardFileWriter, atomic_write_json, sha256_file
 from goalnet_data.shards.manifest import MANIFEST_FORMAT, MANIFEST_NAME, MANIFEST_VERSION, read_manifest
 
 log = logging.getLogger(__name__)
@@ -146,6 +146,53 @@ def _results(keys: list[str], source: SceneSource, pipeline: PipelineConfig, wor
 
 
 # --- parent side ------------------------------------------------------------------------------------------
+
+
+class _OpenShard:
+    """The shard being filled: its streaming file and what its sidecar will record."""
+
+    def __init__(self, out: Path, index: int, batch_rows: int, zstd_level: int) -> None:
+        self.out = out
+        self.rel = f"{SHARD_DIR}/shard-{index:05d}.arrow"
+        self.sidecar = out / SHARD_DIR / f"shard-{index:05d}.json"
+        self.writer = ShardFileWriter(out / self.rel, S.arrow_schema(), batch_rows, zstd_level)
+        self.scenes: list[str] = []
+        self.covered: list[str] = []
+        self.skipped: list[dict[str, str]] = []
+        self.reports: dict[str, Any] = {}
+        self.stats = BuildStats()
+
+    @property
+    def rows(self) -> int:
+        return self.writer.rows
+
+    def add(self, key: str, table: pa.Table, stats: BuildStats) -> None:
+        self.stats.merge(stats)
+        if table.num_rows:
+            self.writer.add(table)
+            self.scenes.append(key)
+
+    def publish(self, fingerprint: str) -> dict[str, Any]:
+        """Close the shard file, then write its sidecar (both atomically); returns the sidecar content."""
+        size = self.writer.close()
+        meta = {
+            "path": self.rel,
+            "rows": self.rows,
+            "bytes": size,
+            "sha256": sha256_file(self.out / self.rel),
+            "record_batches": self.writer.batches,
+            "scenes": self.scenes,
+            "covered": self.covered,
+            "skipped": self.skipped,
+            "statistics": self.stats.to_dict(),
+            "reports": self.reports,
+            "build_fingerprint": fingerprint,
+        }
+        atomic_write_json(self.sidecar, meta)
+        return meta
+
+    def abort(self) -> None:
+        self.writer.abort()
 
 
 def build_fingerprint(description: dict[str, Any], pipeline: PipelineConfig) -> str:
@@ -269,76 +316,46 @@ def build_dataset(
     for m in kept:
         total.merge(BuildStats.from_dict(m["statistics"]))
         skipped.extend(m["skipped"])
-    pending: list[pa.Table] = []
-    pending_scenes: list[str] = []
-    pending_covered: list[str] = []
-    pending_skipped: list[dict[str, str]] = []
-    pending_stats = BuildStats()
-    pending_reports: dict[str, Any] = {}
     reports: dict[str, Any] = {}
     for m in kept:
         reports.update(m.get("reports", {}))
     bar = Progress(len(keys), enabled=progress, done=len(keys) - len(remaining))
-
-    def flush() -> None:
-        index = len(shards)
-        rel = f"{SHARD_DIR}/shard-{index:05d}.arrow"
-        table = pa.concat_tables(pending) if pending else concat([])
-        size, n_batches = write_ipc(out / rel, table, opts.record_batch_rows, opts.zstd_level)
-        meta = {
-            "path": rel,
-            "rows": table.num_rows,
-            "bytes": size,
-            "sha256": sha256_file(out / rel),
-            "record_batches": n_batches,
-            "scenes": list(pending_scenes),
-            "covered": list(pending_covered),
-            "skipped": list(pending_skipped),
-            "statistics": pending_stats.to_dict(),
-            "reports": dict(pending_reports),
-            "build_fingerprint": fingerprint,
-        }
-        atomic_write_json(out / SHARD_DIR / f"shard-{index:05d}.json", meta)
-        shards.append(meta)
-        total.merge(pending_stats)
-        skipped.extend(pending_skipped)
-        reports.update(pending_reports)
-        pending_reports.clear()
-        pending.clear()
-        pending_scenes.clear()
-        pending_covered.clear()
-        pending_skipped.clear()
-        for f in pending_stats.__dataclass_fields__:
-            setattr(pending_stats, f, 0)
-
-    rows_pending = 0
-    for key, data, counters, error, report in _results(remaining, source, pipeline, workers):
-        pending_covered.append(key)
-        if report is not None:
-            pending_reports[key] = report
-        if data is None:
-            if strict:
-                raise GoalnetError(f"scene {key}: {error}")
-            log.warning("skipping scene %s: %s", key, error)
-            pending_skipped.append({"input": key, "reason": error})
-            bar.update(0)
-            continue
-        table = _deserialize(data)
-        pending_stats.merge(BuildStats.from_dict(counters))
-        if table.num_rows:
-            pending.append(table)
-            pending_scenes.append(key)
-            rows_pending += table.num_rows
-        bar.update(table.num_rows)
-        if rows_pending >= opts.shard_max_rows:
-            flush()
-            rows_pending = 0
-    if pending:
-        flush()
-    else:  # only skipped scenes since the last shard: nothing to write, the manifest records them
-        total.merge(pending_stats)
-        skipped.extend(pending_skipped)
-        reports.update(pending_reports)
+    current = _OpenShard(out, len(shards), opts.record_batch_rows, opts.zstd_level)
+    try:
+        for key, data, counters, error, report in _results(remaining, source, pipeline, workers):
+            current.covered.append(key)
+            if report is not None:
+                current.reports[key] = report
+            if data is None:
+                if strict:
+                    raise GoalnetError(f"scene {key}: {error}")
+                log.warning("skipping scene %s: %s", key, error)
+                current.skipped.append({"input": key, "reason": error})
+                bar.update(0)
+                continue
+            table = _deserialize(data)
+            current.add(key, table, BuildStats.from_dict(counters))
+            bar.update(table.num_rows)
+            if current.rows >= opts.shard_max_rows:
+                shards.append(current.publish(fingerprint))
+                current = _OpenShard(out, len(shards), opts.record_batch_rows, opts.zstd_level)
+        trailing = None
+        if current.rows:
+            shards.append(current.publish(fingerprint))
+        else:  # only skipped scenes since the last shard: nothing to write, the manifest records them
+            current.abort()
+            trailing = current
+    except BaseException:
+        current.abort()
+        raise
+    for m in shards[len(kept) :]:
+        total.merge(BuildStats.from_dict(m["statistics"]))
+        skipped.extend(m["skipped"])
+        reports.update(m["reports"])
+    if trailing is not None:
+        total.merge(trailing.stats)
+        skipped.extend(trailing.skipped)
+        reports.update(trailing.reports)
     bar.close()
     listed = shards
     manifest = {

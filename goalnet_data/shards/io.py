@@ -42,20 +42,68 @@ def atomic_write_json(path: str | Path, obj: Any) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
 
 
-def write_ipc(path: str | Path, table: pa.Table, batch_rows: int, zstd_level: int) -> tuple[int, int]:
-    """Write ``table`` as an Arrow IPC file (zstd buffers, ``batch_rows``-row record batches), atomically.
+class ShardFileWriter:
+    """Streams tables into one Arrow IPC file in exact ``batch_rows``-row record batches.
 
-    Identical tables give byte-identical files.
-
-    Returns:
-        ``(bytes, record_batches)``.
+    The last batch may be shorter. Memory stays at one batch plus the table being added; the file is published
+    atomically by :meth:`close`. The batch boundaries depend only on the concatenated rows, never on how they
+    were added, so identical rows give byte-identical files.
     """
-    options = pa.ipc.IpcWriteOptions(compression=pa.Codec("zstd", compression_level=zstd_level))
-    sink = pa.BufferOutputStream()
-    batches = table.to_batches(max_chunksize=batch_rows) if table.num_rows else []
-    with pa.ipc.new_file(sink, table.schema, options=options) as writer:
-        for b in batches:
-            writer.write_batch(b)
-    buf = sink.getvalue()
-    atomic_write_bytes(path, buf.to_pybytes())
-    return buf.size, len(batches)
+
+    def __init__(self, path: str | Path, schema: pa.Schema, batch_rows: int, zstd_level: int) -> None:
+        """Open a temporary file beside ``path``."""
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        os.close(fd)
+        self._tmp = Path(tmp)
+        self._sink = pa.OSFile(tmp, "wb")
+        options = pa.ipc.IpcWriteOptions(compression=pa.Codec("zstd", compression_level=zstd_level))
+        self._writer = pa.ipc.new_file(self._sink, schema, options=options)
+        self._schema = schema
+        self._batch_rows = batch_rows
+        self._buffer: list[pa.Table] = []
+        self._buffered = 0
+        self.rows = 0
+        self.batches = 0
+
+    def add(self, table: pa.Table) -> None:
+        """Append rows; full batches are compressed and written right away."""
+        if table.num_rows == 0:
+            return
+        self._buffer.append(table)
+        self._buffered += table.num_rows
+        self.rows += table.num_rows
+        if self._buffered >= self._batch_rows:
+            merged = pa.concat_tables(self._buffer).combine_chunks()
+            full = (merged.num_rows // self._batch_rows) * self._batch_rows
+            for start in range(0, full, self._batch_rows):
+                self._write(merged.slice(start, self._batch_rows))
+            rest = merged.slice(full)
+            self._buffer = [rest] if rest.num_rows else []
+            self._buffered = rest.num_rows
+
+    def _write(self, table: pa.Table) -> None:
+        for batch in table.combine_chunks().to_batches(max_chunksize=self._batch_rows):
+            self._writer.write_batch(batch)
+            self.batches += 1
+
+    def close(self) -> int:
+        """Write the rest, fsync and rename into place; returns the file size in bytes."""
+        if self._buffered:
+            self._write(pa.concat_tables(self._buffer))
+        self._buffer, self._buffered = [], 0
+        self._writer.close()
+        self._sink.close()
+        with open(self._tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(self._tmp, self.path)
+        return self.path.stat().st_size
+
+    def abort(self) -> None:
+        """Drop the temporary file."""
+        try:
+            self._writer.close()
+            self._sink.close()
+        finally:
+            self._tmp.unlink(missing_ok=True)

@@ -43,3 +43,28 @@ def test_fingerprint_changes_with_columns() -> None:
         assert S.fingerprint() != before
     finally:
         S.COLUMNS = cols  # type: ignore[misc]
+
+
+def test_shard_writer_batches_do_not_depend_on_how_rows_arrive(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from goalnet_data.shards.io import ShardFileWriter
+
+    schema = pa.schema([("x", pa.int64())])
+    table = pa.table({"x": list(range(300))}, schema=schema)
+    outs = []
+    for cut in ([300], [1, 64, 100, 135], [63, 1, 236]):
+        w = ShardFileWriter(tmp_path / f"s{len(outs)}.arrow", schema, 64, 3)
+        start = 0
+        for n in cut:
+            w.add(table.slice(start, n))
+            start += n
+        w.close()
+        outs.append((tmp_path / f"s{len(outs)}.arrow").read_bytes())
+        assert w.rows == 300 and w.batches == 5
+    assert outs[0] == outs[1] == outs[2]
+    reader = pa.ipc.open_file(tmp_path / "s0.arrow")
+    assert [reader.get_batch(i).num_rows for i in range(reader.num_record_batches)] == [64, 64, 64, 64, 44]
+    assert not list(tmp_path.glob("*.tmp"))
+    w = ShardFileWriter(tmp_path / "aborted.arrow", schema, 64, 3)
+    w.add(table)
+    w.abort()
+    assert not list(tmp_path.glob("*aborted*"))
