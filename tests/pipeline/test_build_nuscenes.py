@@ -88,3 +88,15 @@ def test_real_nuscenes_mini_builds(tmp_path: Path) -> None:
     assert st["followed_goal_share"] > 0.7
     plain = build_dataset(NuScenesSource(REAL, "v1.0-mini", "mini_val"), tmp_path / "val", PipelineConfig())
     assert plain.rows > 0 and plain.skipped == []
+
+
+def test_byte_identical_shards_for_any_worker_count(tmp_path: Path) -> None:
+    from goalnet_data.pipeline.config import BuildOptions
+
+    cfg = PipelineConfig(build=BuildOptions(shard_max_rows=300))
+    hashes = []
+    for w in (1, 2):
+        build_dataset(NuScenesSource(embedded_dataroot(), "v1.0-mini", "prediction:train"), tmp_path / f"w{w}", cfg,
+                      workers=w)  # fmt: skip
+        hashes.append([s["sha256"] for s in json.loads((tmp_path / f"w{w}" / "manifest.json").read_text())["shards"]])
+    assert len(hashes[0]) >= 2 and hashes[0] == hashes[1]
