@@ -93,7 +93,7 @@ def test_real_nuscenes_mini_builds(tmp_path: Path) -> None:
 def test_byte_identical_shards_for_any_worker_count(tmp_path: Path) -> None:
     from goalnet_data.pipeline.config import BuildOptions
 
-    cfg = PipelineConfig(build=BuildOptions(shard_max_rows=300))
+    cfg = PipelineConfig(build=BuildOptions(shard_max_rows=50))
     hashes = []
     for w in (1, 2):
         build_dataset(NuScenesSource(embedded_dataroot(), "v1.0-mini", "prediction:train"), tmp_path / f"w{w}", cfg,
