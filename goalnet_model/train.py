@@ -244,7 +244,7 @@ def train(
             step += 1
             recent.append(float(loss.detach()))
             bar.update(len(batch), f"loss {np.mean(recent[-20:]):.3f}")
-            if step % 20 == 0 and rank == 0:
+            if (step % 20 == 0 or step == 1) and rank == 0:
                 parts = loss_step.parts
                 _append_log(run_dir, {"step": step, "epoch": epoch, "loss": float(np.mean(recent[-20:])), **parts})
             if cfg.val_every and step % cfg.val_every == 0:

@@ -1,0 +1,146 @@
+"""Metrics against hand-computed values (App. C, App. D.1, nuscenes-devkit miss rate)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from goalnet_model.metrics import (
+    MetricAccumulator,
+    actor_metrics,
+    ground_truth_path,
+    is_turning,
+    markdown_table,
+    rank_modes,
+)
+
+T = 12
+STEPS = np.arange(1, T + 1, dtype=np.float64)
+STRAIGHT = np.stack([STEPS, np.zeros(T)], axis=-1)  # 1 m per step along +x
+
+
+def metrics_for(pred: list[np.ndarray], probs: list[float], gt: np.ndarray, valid: list[bool] | None = None):
+    p = np.stack(pred)[None]
+    v = np.ones((1, len(pred)), dtype=bool) if valid is None else np.array([valid])
+    out = actor_metrics(p, np.array([probs]), v, gt[None])
+    return {k: x[0] for k, x in out.items()}
+
+
+def test_min_k_expected_ade_and_k_larger_than_the_mode_count() -> None:
+    lateral = STRAIGHT + [0.0, 1.0]  # 1 m off everywhere
+    ahead = STRAIGHT + [2.0, 0.0]  # 2 m ahead everywhere
+    m = metrics_for([lateral, ahead, STRAIGHT.copy()], [0.5, 0.3, 0.2], STRAIGHT)
+    assert m["min1_ade"] == pytest.approx(1.0) and m["min1_fde"] == pytest.approx(1.0)
+    assert m["min3_ade"] == pytest.approx(0.0) and m["min3_fde"] == pytest.approx(0.0)
+    assert m["min5_ade"] == pytest.approx(0.0) and m["min10_ade"] == pytest.approx(0.0)  # k > K: all modes
+    assert m["minstar_ade"] == pytest.approx(0.0)
+    assert m["expected_ade"] == pytest.approx(0.5 * 1.0 + 0.3 * 2.0 + 0.2 * 0.0)
+    assert m["modes"] == 3
+    # along/cross-track of the most probable mode: on track in time, 1 m to the left
+    assert m["min1_aate"] == pytest.approx(0.0, abs=1e-9) and m["min1_acte"] == pytest.approx(1.0)
+    assert m["minstar_aate"] == pytest.approx(0.0, abs=1e-9) and m["minstar_acte"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_min_k_picks_by_ade_and_reports_that_modes_fde() -> None:
+    # mode 0: small ADE, large FDE; mode 1: larger ADE, zero FDE
+    late = STRAIGHT.copy()
+    late[-1, 1] = 6.0  # ADE 0.5, FDE 6
+    early = STRAIGHT.copy()
+    early[:-1, 1] = 1.0  # ADE 11/12, FDE 0
+    m = metrics_for([late, early], [0.6, 0.4], STRAIGHT)
+    assert m["min3_ade"] == pytest.approx(0.5) and m["min3_fde"] == pytest.approx(6.0)  # paper: FDE of the ADE pick
+    assert m["devkit_min3_fde"] == pytest.approx(0.0)  # devkit MinFDEK: independent minimum
+
+
+def test_invalid_modes_are_ignored() -> None:
+    m = metrics_for([STRAIGHT + [0, 3.0], STRAIGHT.copy()], [0.1, 0.9], STRAIGHT, valid=[True, False])
+    assert m["min1_ade"] == pytest.approx(3.0) and m["min10_ade"] == pytest.approx(3.0)
+    assert m["expected_ade"] == pytest.approx(3.0)  # renormalised over the valid mode
+    assert m["modes"] == 1
+
+
+def test_cross_track_on_a_turn() -> None:
+    # 6 m east, then 6 m north; the prediction cuts 0.5 m inside the turn on the northbound leg
+    gt = np.array([[t, 0.0] for t in range(1, 7)] + [[6.0, t] for t in range(1, 7)])
+    pred = gt.copy()
+    pred[6:, 0] -= 0.5
+    m = metrics_for([pred], [1.0], gt)
+    assert m["min1_ade"] == pytest.approx(6 * 0.5 / 12)
+    assert m["min1_acte"] == pytest.approx(6 * 0.5 / 12)
+    assert m["min1_aate"] == pytest.approx(0.0, abs=1e-9)
+    assert m["turning"] == 1.0
+
+
+def test_along_track_error_counts_overshoot_past_the_path_end() -> None:
+    m = metrics_for([STRAIGHT * 1.5], [1.0], STRAIGHT)  # 50 % too fast: ATE_t = 0.5 t
+    assert m["min1_aate"] == pytest.approx(0.5 * STEPS.mean())
+    assert m["min1_acte"] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize(("offset_m", "missed"), [(2.0, 1.0), (1.999, 0.0), (2.5, 1.0)])
+def test_miss_rate_uses_greater_or_equal_2m(offset_m: float, missed: float) -> None:
+    m = metrics_for([STRAIGHT + [0.0, offset_m]], [1.0], STRAIGHT)
+    assert m["mr1"] == missed and m["mr5"] == missed
+
+
+def test_miss_rate_top_k_needs_every_top_mode_to_miss() -> None:
+    # most probable mode misses, the second does not: MR_1 = 1, MR_5 = 0 (devkit probe in notes §4.2)
+    m = metrics_for([STRAIGHT + [0.0, 3.0], STRAIGHT.copy()], [0.6, 0.4], STRAIGHT)
+    assert m["mr1"] == 1.0 and m["mr5"] == 0.0 and m["mr10"] == 0.0
+    assert m["min1_ade"] == pytest.approx(3.0) and m["min5_ade"] == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize(("degrees", "turning"), [(9.0, False), (11.0, True), (-11.0, True), (0.0, False)])
+def test_turning_threshold_10_degrees(degrees: float, turning: bool) -> None:
+    gt = STRAIGHT.copy()
+    a = math.radians(degrees)
+    gt[-1] = gt[-2] + [math.cos(a), math.sin(a)]
+    assert bool(is_turning(gt[None])[0]) is turning
+
+
+def test_turning_uses_the_last_motion_of_an_actor_that_stops() -> None:
+    gt = STRAIGHT.copy()
+    gt[6:] = [6.0, 0.0]  # stops after 6 steps
+    gt[5] = [5.0 + math.cos(0.5), math.sin(0.5)]  # its last move turns by ~29 degrees
+    gt[6:] = gt[5]
+    assert bool(is_turning(gt[None])[0])
+    assert not bool(is_turning(np.zeros((1, T, 2)))[0])  # never moves: not turning
+
+
+def test_ground_truth_path_is_resampled_every_10cm_with_the_end_point() -> None:
+    gt = STRAIGHT.copy()
+    gt[-1, 0] = 12.05
+    path, valid = ground_truth_path(gt[None])
+    pts = path[0, valid[0]]
+    assert len(pts) == 122  # 0.0, 0.1, ..., 12.0 and the end 12.05
+    np.testing.assert_allclose(np.diff(pts[:-1, 0]), 0.1, atol=1e-9)
+    np.testing.assert_allclose(pts[-1], [12.05, 0.0])
+    np.testing.assert_allclose(pts[0], [0.0, 0.0])
+    # a stationary actor still gets a valid frame
+    path0, valid0 = ground_truth_path(np.zeros((1, T, 2)))
+    assert valid0[0].sum() >= 2 and np.ptp(path0[0, valid0[0], 0]) > 0
+
+
+def test_rank_modes_ties_keep_index_order() -> None:
+    order = rank_modes(np.array([[0.2, 0.5, 0.5, 0.9]]), np.array([[True, True, True, False]]))
+    assert order.tolist() == [[1, 2, 0, 3]]
+
+
+def test_accumulator_summary_all_and_turning_and_modes_std() -> None:
+    acc = MetricAccumulator()
+    gt_turn = np.array([[t, 0.0] for t in range(1, 7)] + [[6.0, t] for t in range(1, 7)])
+    acc.add(
+        actor_metrics(
+            np.stack([STRAIGHT, STRAIGHT + [0, 1]])[None], np.array([[0.5, 0.5]]), np.ones((1, 2), bool), STRAIGHT[None]
+        )
+    )
+    acc.add(actor_metrics(gt_turn[None, None] + [0, 0.0], np.array([[1.0]]), np.ones((1, 1), bool), gt_turn[None]))
+    s = acc.summary()
+    assert s["all"]["count"] == 2 and s["turning"]["count"] == 1
+    assert s["all"]["modes"] == pytest.approx(1.5) and s["all"]["modes_std"] == pytest.approx(0.5)
+    assert s["all"]["min1_ade"] == pytest.approx(0.0)
+    assert len(s["all"]["min3_ate_t"]) == T
+    table = markdown_table([("X", s["all"])], (("min1_ade", "min_1 ADE"), ("nope", "missing")))
+    assert table.splitlines()[2] == "| X | 0.00 | --- |"
