@@ -39,7 +39,7 @@ from goalnet_data.scene import AgentCategory
 from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import RoadNetwork
 from goalnet_data.sources.synthetic.nuscenes_map import build_map_expansion
-from goalnet_data.sources.synthetic.world import SyntheticScene, WorldConfig, hex_token, iter_scenes
+from goalnet_data.sources.synthetic.world import SyntheticScene, World, WorldConfig, hex_token, iter_scenes
 
 logger = logging.getLogger(__name__)
 
@@ -374,6 +374,7 @@ def write_nuscenes(
     version: str = "trainval",
     overwrite: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    world: World | None = None,
 ) -> dict[str, Any]:
     """Generate the world of ``config`` and write it as a nuScenes dataset at ``out_dir``.
 
@@ -383,6 +384,7 @@ def write_nuscenes(
         version: the tables go to ``v1.0-<version>``.
         overwrite: replace an existing non-empty ``out_dir``.
         progress: called with ``(done, total)`` after each scene.
+        world: an already generated world of ``config`` to write instead of generating scene by scene.
 
     Returns:
         The statistics (also written to ``synth_stats.json`` with the config).
@@ -402,9 +404,12 @@ def write_nuscenes(
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)
     try:
-        net = build_city(config.style, config.seed)
+        if world is not None and world.config != config:
+            raise ValueError("write_nuscenes: the world was generated from another config")
+        net = world.network if world is not None else build_city(config.style, config.seed)
+        scenes = world.scenes if world is not None else iter_scenes(config, net, progress)
         writer = _Writer(tmp, version, config, net)
-        for sc in iter_scenes(config, net, progress):
+        for sc in scenes:
             writer.add_scene(sc)
         stats = writer.finish()
         _dump(tmp / "synth_stats.json", {"config": config.to_dict(), "version": f"v1.0-{version}", "stats": stats})

@@ -157,6 +157,11 @@ def test_same_seed_gives_byte_identical_output(tmp_path: Path, root: Path) -> No
                 for p in sorted(base.rglob("*")) if p.is_file()}
 
     assert digest(other) == digest(root)
+    from_world = tmp_path / "world"
+    write_nuscenes(CONFIG, from_world, version="mini", world=generate_world(CONFIG))
+    assert digest(from_world) == digest(root)
+    with pytest.raises(ValueError, match="another config"):
+        write_nuscenes(WorldConfig(num_scenes=1), tmp_path / "x", world=generate_world(CONFIG))
     changed = tmp_path / "seed4"
     write_nuscenes(WorldConfig(style=CityStyle.ORGANIC, num_scenes=3, seed=4), changed, version="mini")
     assert digest(changed)["v1.0-mini/sample_annotation.json"] != digest(root)["v1.0-mini/sample_annotation.json"]
