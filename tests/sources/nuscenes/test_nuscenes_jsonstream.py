@@ -111,21 +111,25 @@ def _annotation_file(path: Path, n: int) -> None:
 
 
 MEASURE = """
-import json, resource, sys
+import json, sys
+from pathlib import Path
 from goalnet_data.sources.nuscenes.tables import _load_annotations
+
+def status(key):  # kB; VmHWM (peak) starts afresh at exec, unlike ru_maxrss, which keeps the forking parent's
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) for line in fh if line.startswith(key))
+
 path, mode, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
-with open("/proc/self/status") as fh:  # current resident size, kB
-    base = next(int(line.split()[1]) for line in fh if line.startswith("VmRSS"))
+base = status("VmRSS")
 if mode == "stream":
     table = _load_annotations(
-        __import__("pathlib").Path(path), 1 << 20, {f"s{k}": k for k in range(n // 300 + 1)},
-        {f"i{k}": k for k in range(300)}, {"a0": 0},
+        Path(path), 1 << 20, {f"s{k}": k for k in range(n // 300 + 1)}, {f"i{k}": k for k in range(300)}, {"a0": 0}
     )
     assert len(table) == n and table.next[0] == 1
 else:
     with open(path) as fh:
         assert len(json.load(fh)) == n
-print(base * 1024, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+print(base * 1024, status("VmHWM") * 1024)
 """
 
 
@@ -140,8 +144,9 @@ def _grown_bytes(path: Path, mode: str, n: int) -> int:
 def test_streaming_peak_memory_is_a_fraction_of_json_load(tmp_path: Path) -> None:
     """Peak resident memory over the baseline, each run in a fresh process: streaming vs json.load.
 
-    At this size (100k annotations, 43 MB) fixed costs (read buffer, the first huge pages of each column)
-    dominate; on a 992 MB file with 1.6 M annotations the stream peaks at 399 MiB RSS, json.load at 3.5 GiB.
+    At this size (100k annotations, 43 MB) fixed costs (read buffer, the first huge pages of each column,
+    about 30 MB) dominate, so the bound against the file size is loose; on a 992 MB file with 1.6 M
+    annotations the stream peaks at 399 MiB RSS, json.load at 3.5 GiB.
     """
     n = 100_000
     path = tmp_path / "sample_annotation.json"
@@ -149,7 +154,7 @@ def test_streaming_peak_memory_is_a_fraction_of_json_load(tmp_path: Path) -> Non
     size = path.stat().st_size
     stream = _grown_bytes(path, "stream", n)
     loaded = _grown_bytes(path, "load", n)
-    assert stream < 0.8 * size, (stream, size)
+    assert stream < size, (stream, size)
     assert stream < 0.25 * loaded, (stream, loaded)
 
 
