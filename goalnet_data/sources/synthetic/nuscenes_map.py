@@ -239,3 +239,13 @@ def _lane_record(doc: _Doc, lane: MapLane) -> None:
             ],
         }
     )
+
+
+def empty_map_expansion(map_name: str) -> dict[str, Any]:
+    """A valid map expansion document with every layer empty (for locations a dataset does not use)."""
+    out: dict[str, Any] = {"version": MAP_VERSION, "canvas_edge": list(CANVAS_EDGE_M[map_name])}
+    for k in ("node", "line", "polygon", *LAYERS[3:]):
+        out[k] = []
+    out["arcline_path_3"] = {}
+    out["connectivity"] = {}
+    return out

@@ -5,7 +5,8 @@ Layout written under the output directory::
     v1.0-<version>/            the 13 tables (JSON lists); sensor tables hold one LIDAR_TOP keyframe stream
     maps/<map token>.png       semantic-prior placeholder referenced by map.json
     maps/basemap/<map>.png     basemap placeholder
-    maps/expansion/<map>.json  map expansion v1.3
+    maps/expansion/<map>.json  map expansion v1.3 (the other three devkit locations as empty maps, because
+                               the devkit's rasterizer and OffRoadRate open all four)
     maps/prediction/prediction_scenes.json   scene name -> ["<instance>_<sample>", ...]
     synth_stats.json           generation statistics and the config
 
@@ -38,7 +39,7 @@ from goalnet_data.errors import GoalnetError
 from goalnet_data.scene import AgentCategory
 from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import RoadNetwork
-from goalnet_data.sources.synthetic.nuscenes_map import build_map_expansion
+from goalnet_data.sources.synthetic.nuscenes_map import build_map_expansion, empty_map_expansion
 from goalnet_data.sources.synthetic.world import SyntheticScene, World, WorldConfig, hex_token, iter_scenes
 
 logger = logging.getLogger(__name__)
@@ -334,6 +335,9 @@ class _Writer:
         (maps / f"{map_token}.png").write_bytes(png)
         (maps / "basemap" / f"{self.net.map_name}.png").write_bytes(png)
         _dump(maps / "expansion" / f"{self.net.map_name}.json", build_map_expansion(self.net))
+        for other in sorted(MAP_TOKENS):
+            if other != self.net.map_name:  # empty maps: the devkit's load_all_maps opens all four locations
+                _dump(maps / "expansion" / f"{other}.json", empty_map_expansion(other))
         _dump(maps / "prediction" / "prediction_scenes.json", self.prediction)
         return self._summary()
 

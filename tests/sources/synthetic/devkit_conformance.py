@@ -92,6 +92,19 @@ def main() -> int:
         n_past += len(past)
         if helper.get_map_name_from_sample_token(sample) != expected["map_name"]:
             errors.append(f"map name of sample {sample} is not {expected['map_name']}")
+    # the devkit's raster input representation (MTP / CoverNet) renders our maps and agents
+    from nuscenes.prediction.input_representation.agents import AgentBoxesWithFadedHistory
+    from nuscenes.prediction.input_representation.combinators import Rasterizer
+    from nuscenes.prediction.input_representation.interface import InputRepresentation
+    from nuscenes.prediction.input_representation.static_layers import StaticLayerRasterizer
+
+    raster = InputRepresentation(StaticLayerRasterizer(helper), AgentBoxesWithFadedHistory(helper, 1), Rasterizer())
+    q = expected["queries"][0]
+    img = raster.make_input_representation(q["instance"], q["sample"])
+    report["raster_shape"] = list(img.shape)
+    report["raster_drivable_share"] = float((img == 255).all(axis=-1).mean())
+    if img.shape != (500, 500, 3) or report["raster_drivable_share"] <= 0.01:
+        errors.append(f"raster input representation looks empty: {img.shape}, {report['raster_drivable_share']}")
     report["queries"] = len(expected["queries"])
     report["future_points"] = n_future
     report["past_points"] = n_past
