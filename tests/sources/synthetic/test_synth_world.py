@@ -98,3 +98,15 @@ def test_speeds_are_plausible(world: World) -> None:
         both = tr.valid[:, 1:] & tr.valid[:, :-1]
         speed = np.hypot(np.diff(tr.x, axis=1), np.diff(tr.y, axis=1)) / 0.5
         assert speed[both].max() < 22.0
+
+
+def test_scene_names_follow_the_devkit_split_lists_then_overflow() -> None:
+    from goalnet_data.sources.synthetic.world import scene_names
+
+    names = scene_names(1400)
+    assert len({n for n, _ in names}) == 1400
+    assert names[:3] == [("scene-0301", "train"), ("scene-0001", "train_val"), ("scene-0003", "val")]
+    splits = [s for _, s in names]
+    assert splits.count("train") == 1000 and splits.count("val") == 200
+    overflow = [n for n, s in names if s == "val"][150:]
+    assert overflow and all(n.startswith("scene-1") and len(n) == 11 for n in overflow)
