@@ -82,7 +82,7 @@ def load_ego_keyframes(tables: Tables, chunk_chars: int = DEFAULT_CHUNK_CHARS) -
         if rd.str_(r, i, "sensor_token") in lidar_sensors:
             lidar_calibs.add(rd.str_(r, i, "token"))
     sample_index = {tok: i for i, tok in enumerate(tables.sample_tokens)}
-    wanted: dict[str, int] = {}  # ego_pose token -> sample index
+    wanted: dict[str, tuple[int, str]] = {}  # ego_pose token -> (sample index, sample_data token)
     rd = RecordReader(sd_path)
     for i, rec in enumerate(iter_json_list(sd_path, chunk_chars)):
         r = rd.obj(rec, i)
@@ -92,7 +92,7 @@ def load_ego_keyframes(tables: Tables, chunk_chars: int = DEFAULT_CHUNK_CHARS) -
         s_i = sample_index.get(sample_tok)
         if s_i is None:
             raise rd.error(r, i, "sample_token", f"dangling token {sample_tok!r}: no such sample")
-        wanted[rd.str_(r, i, "ego_pose_token", allow_empty=False)] = s_i
+        wanted[rd.str_(r, i, "ego_pose_token", allow_empty=False)] = (s_i, rd.str_(r, i, "token"))
     n = len(tables.sample_tokens)
     valid = np.zeros(n, dtype=bool)
     translation = np.zeros((n, 3), dtype=np.float64)
@@ -102,14 +102,15 @@ def load_ego_keyframes(tables: Tables, chunk_chars: int = DEFAULT_CHUNK_CHARS) -
     rd = RecordReader(pose_path)
     for i, rec in enumerate(iter_json_list(pose_path, chunk_chars)):
         r = rd.obj(rec, i)
-        s_i = wanted.pop(rd.str_(r, i, "token"), -1)
-        if s_i < 0:
+        hit = wanted.pop(rd.str_(r, i, "token"), None)
+        if hit is None:
             continue
+        s_i = hit[0]
         translation[s_i] = rd.floats(r, i, "translation", 3)
         rotation[s_i] = rd.floats(r, i, "rotation", 4)
         valid[s_i] = True
     if wanted:
-        tok = next(iter(wanted))
-        raise SourceFormatError(str(sd_path), "-", "ego_pose_token", f"dangling token {tok!r}: no such ego_pose")
+        tok, (_, sd_token) = next(iter(wanted.items()))
+        raise SourceFormatError(str(sd_path), sd_token, "ego_pose_token", f"dangling token {tok!r}: no such ego_pose")
     logger.info("%s: ego pose at %d of %d samples", vdir, int(valid.sum()), n)
     return EgoKeyframes(valid=valid, translation=translation, rotation=rotation)

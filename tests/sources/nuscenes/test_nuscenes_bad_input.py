@@ -110,6 +110,8 @@ TABLE_CASES: list[tuple[str, Mutation, str, str, str, str]] = [
     ("sensor data without ego_pose", unlink("ego_pose"), "ego_pose.json", "-", "-", "missing table"),
     ("sample_data with dangling sample", edit("sample_data", setitem(0, "sample_token", "feed")), "sample_data.json",
      "", "sample_token", "dangling"),
+    ("dangling ego pose", edit("sample_data", setitem(0, "ego_pose_token", "feed")), "sample_data.json",
+     tok(f"{S0}-LIDAR_TOP"), "ego_pose_token", "no such ego_pose"),
     ("NaN ego pose", edit("ego_pose", setitem(0, "translation", [math.nan, 0.0, 0.0])), "ego_pose.json", "",
      "translation", "non-finite"),
     ("log on a missing map", edit("log", setitem(0, "location", "atlantis")), "expansion", "atlantis", "map_name",
