@@ -72,23 +72,6 @@ def _lane_points(sm: SimMap, lane: int, s0: float, s1: float) -> tuple[Array, Ar
     return xy, s
 
 
-def plan_lanes(sm: SimMap, rng: np.random.Generator, start_lane: int, length_m: float) -> list[int]:
-    """A random walk over successors from ``start_lane`` covering at least ``length_m`` (or to a dead end)."""
-    lanes = [start_lane]
-    total = float(sm.length_m[start_lane])
-    while total < length_m:
-        succ = sm.successors[lanes[-1]]
-        if not succ:
-            break
-        w = np.array([turn_weight(sm.network, s) for s in succ])
-        nxt = int(succ[int(rng.choice(len(succ), p=w / w.sum()))])
-        lanes.append(nxt)
-        total += float(sm.length_m[nxt])
-        if len(lanes) > 200:
-            break
-    return lanes
-
-
 def build_route(
     sm: SimMap,
     rng: np.random.Generator,
