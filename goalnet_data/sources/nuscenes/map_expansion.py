@@ -89,11 +89,13 @@ class MapData:
         lanes: :class:`LaneGraph` of lanes and lane connectors (ids = tokens).
         stop_lines: all stop lines.
         traffic_lights: all traffic lights (no states).
-        arclines: token -> arcline paths, for every lane and lane connector.
+        arclines: token -> arcline paths, for every lane and lane connector that has them.
         lane_tokens: ``lane`` record tokens, in file order.
         connector_tokens: ``lane_connector`` record tokens, in file order.
         outgoing: token -> outgoing tokens as the file lists them (before graph repairs).
         resolution_m: centerline resolution used for :attr:`lanes`.
+        lanes_without_arclines: lanes / connectors left out for want of arcline paths (only with
+            ``skip_lanes_without_arclines``).
     """
 
     name: str
@@ -107,6 +109,7 @@ class MapData:
     connector_tokens: tuple[str, ...]
     outgoing: Mapping[str, tuple[str, ...]]
     resolution_m: float
+    lanes_without_arclines: tuple[str, ...] = ()
 
 
 def available_maps(dataroot: str | Path) -> tuple[str, ...]:
@@ -131,13 +134,19 @@ def map_path(dataroot: str | Path, map_name: str) -> Path:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached(dataroot: str, map_name: str, resolution_m: float) -> MapData:
-    return load_map(dataroot, map_name, resolution_m)
+def _cached(dataroot: str, map_name: str, resolution_m: float, skip_lanes_without_arclines: bool) -> MapData:
+    return load_map(dataroot, map_name, resolution_m, skip_lanes_without_arclines=skip_lanes_without_arclines)
 
 
-def load_map_cached(dataroot: str | Path, map_name: str, resolution_m: float = DEFAULT_RESOLUTION_M) -> MapData:
-    """:func:`load_map`, cached per process by (dataroot, map name, resolution); a dataset has <= 4 maps."""
-    return _cached(str(Path(dataroot).resolve()), map_name, float(resolution_m))
+def load_map_cached(
+    dataroot: str | Path,
+    map_name: str,
+    resolution_m: float = DEFAULT_RESOLUTION_M,
+    *,
+    skip_lanes_without_arclines: bool = False,
+) -> MapData:
+    """:func:`load_map`, cached per process by its arguments; a dataset has <= 4 maps."""
+    return _cached(str(Path(dataroot).resolve()), map_name, float(resolution_m), skip_lanes_without_arclines)
 
 
 def _parse_version(text: str) -> tuple[int, ...]:
@@ -241,13 +250,23 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def load_map(dataroot: str | Path, map_name: str, resolution_m: float = DEFAULT_RESOLUTION_M) -> MapData:
+def load_map(
+    dataroot: str | Path,
+    map_name: str,
+    resolution_m: float = DEFAULT_RESOLUTION_M,
+    *,
+    skip_lanes_without_arclines: bool = False,
+) -> MapData:
     """Read one map expansion file (see the module docstring for the rules).
 
     Args:
         dataroot: the nuScenes dataroot.
         map_name: a ``<name>.json`` under ``maps/expansion``.
         resolution_m: largest centerline point spacing, metres, > 0.
+        skip_lanes_without_arclines: instead of raising, leave out lanes and connectors whose
+            ``arcline_path_3`` entry is missing or empty; the lane graph bridges over them (their
+            predecessors get their successors) and lists them in ``repairs.dropped_lanes``, and
+            :attr:`MapData.lanes_without_arclines` names them. Malformed arcline records still raise.
 
     Returns:
         :class:`MapData`.
@@ -266,19 +285,24 @@ def load_map(dataroot: str | Path, map_name: str, resolution_m: float = DEFAULT_
     lane_types: dict[str, LaneType] = {}
     lane_tokens: list[str] = []
     connector_tokens: list[str] = []
+    missing: list[str] = []
     for layer, tokens in (("lane", lane_tokens), ("lane_connector", connector_tokens)):
         for i, rec in enumerate(mp.data[layer]):
             r = rd.obj(rec, i)
             tok = rd.str_(r, i, "token", allow_empty=False)
-            if tok in arclines:
+            if tok in lane_types:
                 raise rd.error(r, i, "token", "duplicate lane / lane_connector token")
             kind = r.get("lane_type", "CAR") if layer == "lane" else "CAR"
             if kind not in _LANE_TYPES:
                 raise rd.error(r, i, "lane_type", f"unknown lane type {kind!r}; expected one of {sorted(_LANE_TYPES)}")
             lane_types[tok] = _LANE_TYPES[kind]
+            tokens.append(tok)
+            if skip_lanes_without_arclines and not mp.data["arcline_path_3"].get(tok):
+                missing.append(tok)
+                centerlines[tok] = np.zeros((0, 2))
+                continue
             arclines[tok] = mp.arclines(tok, layer)
             centerlines[tok] = lane_centerline(arclines[tok], resolution_m)[:, :2]
-            tokens.append(tok)
     intersections = _intersection_polygons(mp)
     specs: list[LaneSpec] = []
     for tok in lane_tokens + connector_tokens:
@@ -304,8 +328,9 @@ def load_map(dataroot: str | Path, map_name: str, resolution_m: float = DEFAULT_
         arclines=arclines,
         lane_tokens=tuple(lane_tokens),
         connector_tokens=tuple(connector_tokens),
-        outgoing={tok: mp.outgoing(tok) for tok in arclines},
+        outgoing={tok: mp.outgoing(tok) for tok in lane_types},
         resolution_m=float(resolution_m),
+        lanes_without_arclines=tuple(missing),
     )
 
 
@@ -373,6 +398,7 @@ def _traffic_lights(
     graph_ids: set[str],
 ) -> tuple[TrafficLight, ...]:
     rd = mp.rd
+    connector_tokens = [t for t in connector_tokens if len(centerlines[t])]
     starts = (
         np.array([centerlines[t][0] for t in connector_tokens], dtype=np.float64)
         if connector_tokens

@@ -236,6 +236,7 @@ class NuScenesReader:
         *,
         with_ego: bool = True,
         centerline_resolution_m: float = DEFAULT_RESOLUTION_M,
+        skip_lanes_without_arclines: bool = False,
         chunk_chars: int = DEFAULT_CHUNK_CHARS,
     ) -> None:
         """Read and index the tables.
@@ -245,6 +246,7 @@ class NuScenesReader:
             version: the version folder to read.
             with_ego: read the sensor tables for the ego track (when present).
             centerline_resolution_m: largest lane centerline spacing, metres.
+            skip_lanes_without_arclines: see :func:`~.map_expansion.load_map` (default: such lanes raise).
             chunk_chars: JSON streaming chunk size.
 
         Raises:
@@ -253,6 +255,7 @@ class NuScenesReader:
         self.dataroot = Path(dataroot)
         self.version = version
         self.centerline_resolution_m = float(centerline_resolution_m)
+        self.skip_lanes_without_arclines = skip_lanes_without_arclines
         self.tables: Tables = load_tables(self.dataroot, version, chunk_chars)
         tb = self.tables
         self._ego: EgoKeyframes | None = load_ego_keyframes(tb, chunk_chars) if with_ego else None
@@ -497,7 +500,12 @@ class NuScenesReader:
         Raises:
             SourceFormatError: unknown map or bad map content.
         """
-        return load_map_cached(self.dataroot, map_name, self.centerline_resolution_m)
+        return load_map_cached(
+            self.dataroot,
+            map_name,
+            self.centerline_resolution_m,
+            skip_lanes_without_arclines=self.skip_lanes_without_arclines,
+        )
 
     def load_scene(self, scene_token: str) -> NuScenesScene:
         """Build one scene (its tables plus its map).

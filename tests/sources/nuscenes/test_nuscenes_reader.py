@@ -222,3 +222,18 @@ def test_test_version_has_no_annotations(tmp_path: Path) -> None:
         reader.future_for_agent(tok("car-A"), tok("scene-0061-s0"), 6)
     with pytest.raises(AnnotationsUnavailableError):
         reader.prediction_tokens("val")
+
+
+def test_lanes_without_arclines_can_be_bridged_instead(tmp_path: Path) -> None:
+    hm = make_dataroot(tmp_path)
+    data = hm.read_map()
+    del data["arcline_path_3"]["C1"]
+    hm.write_map(data)
+    m = load_map(tmp_path, MAP_NAME, skip_lanes_without_arclines=True)
+    assert m.lanes_without_arclines == ("C1",) and m.lanes.repairs.dropped_lanes == ("C1",)
+    g = m.lanes
+    assert g.lane_ids == ("L1", "L2")
+    assert [g.lane_ids[j] for j in g.successors(g.index_of["L1"])] == ["L2"]  # bridged over C1
+    assert m.traffic_lights[0].lane_ids == ()
+    reader = NuScenesReader(tmp_path, skip_lanes_without_arclines=True)
+    assert reader.load_scene(tok("scene-0061")).scene.lanes.lane_ids == ("L1", "L2")
