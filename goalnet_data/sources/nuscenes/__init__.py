@@ -1,5 +1,22 @@
 """nuScenes source: v1.0 tables + map expansion v1.3 -> :class:`goalnet_data.scene.Scene`, without nuscenes-devkit.
 
+Supported:
+
+- versions ``v1.0-mini``, ``v1.0-trainval``, ``v1.0-test`` (no annotations: ``has_annotations`` is False and
+  pasts, futures and prediction tokens raise :class:`AnnotationsUnavailableError`); any other version raises.
+- tables: scene, sample, sample_annotation, instance, category, attribute, log, map (required); sample_data,
+  calibrated_sensor, sensor, ego_pose (optional: without sample_data records there is no ego track).
+  ``sample_annotation`` is streamed (:mod:`.jsonstream`): 399 MiB peak for a 992 MB file of 1.6 M records.
+- splits: plain scene splits ``train``, ``val``, ``test``, ``mini_train``, ``mini_val``, ``train_detect``,
+  ``train_track`` (the devkit's lists, ``scene_splits.json``), and the prediction challenge splits
+  ``mini_train``, ``mini_val``, ``train``, ``train_val``, ``val`` exactly as ``get_prediction_challenge_split``.
+- maps: any ``maps/expansion/<name>.json`` of version >= 1.3: lanes and lane connectors from ``arcline_path_3``
+  with the devkit's arithmetic (:mod:`.arcline`, bit-equal ``discretize_lanes``), successors, lane types,
+  intersections, stop lines by type, traffic lights (no states).
+- PredictHelper's ``get_past_for_agent`` / ``get_future_for_agent`` (``in_agent_frame=False``), exactly.
+
+Bad input raises :class:`~goalnet_data.errors.SourceFormatError` naming file, record (token) and field.
+
 Modules: :mod:`.jsonstream` (bounded-memory JSON list streaming), :mod:`.tables` (the prediction tables as
 compact arrays), :mod:`.ego` (ego poses at keyframes), :mod:`.splits` (scene and prediction splits),
 :mod:`.arcline` (the devkit's arcline math), :mod:`.map_expansion` (lanes, connectivity, stop lines,
