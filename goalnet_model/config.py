@@ -143,6 +143,7 @@ class TrainConfig:
         num_workers: DataLoader worker processes.
         shuffle_buffer: record batches mixed per shuffle group.
         anchor_samples: training futures used to fit MultiPath anchors / the CoverNet set.
+        cache_mb: decoded training rows kept in memory per reader across epochs (0: read every epoch).
     """
 
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
@@ -158,6 +159,7 @@ class TrainConfig:
     num_workers: int = 0
     shuffle_buffer: int = 8
     anchor_samples: int = 20000
+    cache_mb: int = 2048
 
     def __post_init__(self) -> None:
         """Check ranges."""

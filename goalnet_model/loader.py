@@ -103,6 +103,9 @@ class ShardStream(IterableDataset[Batch]):
         scene_filter: restrict to (or exclude) scenes, e.g. a validation hold-out.
         shuffle_buffer: record batches per shuffle group.
         drop_last: drop each reader's final short batch.
+        cache_bytes: keep up to this many bytes of decoded, filtered record batches in memory per reader, so
+            later epochs skip reading and decompressing (0: off). Workers keep their cache across epochs only
+            with persistent workers (:func:`make_loader` makes them persistent).
     """
 
     def __init__(
@@ -116,6 +119,7 @@ class ShardStream(IterableDataset[Batch]):
         scene_filter: SceneFilter | None = None,
         shuffle_buffer: int = 8,
         drop_last: bool = False,
+        cache_bytes: int = 0,
     ) -> None:
         super().__init__()
         if batch_size < 1:
@@ -131,14 +135,26 @@ class ShardStream(IterableDataset[Batch]):
         self.shuffle_buffer = shuffle_buffer
         self.drop_last = drop_last
         self.epoch = 0
+        self.cache_bytes = cache_bytes
+        self._cache: dict[tuple[int, int], pa.RecordBatch] = {}
+        self._cached_bytes = 0
+        self._worker_iterations = 0
 
     def set_epoch(self, epoch: int) -> None:
         """Reshuffle for a new epoch (call before iterating; workers get a copy at iterator creation)."""
         self.epoch = epoch
 
-    def units(self, slot: int, readers: int) -> list[tuple[int, int]]:
+    def _current_epoch(self) -> int:
+        """The epoch to shuffle for: ``set_epoch``'s in the main process; persistent workers count their own."""
+        if get_worker_info() is None:
+            return self.epoch
+        epoch = self.epoch + self._worker_iterations
+        self._worker_iterations += 1
+        return epoch
+
+    def units(self, slot: int, readers: int, epoch: int | None = None) -> list[tuple[int, int]]:
         """The (shard, record batch) pairs this reader reads, in reading order."""
-        rng = np.random.default_rng([self.seed, self.epoch])
+        rng = np.random.default_rng([self.seed, self.epoch if epoch is None else epoch])
         shards = [i for i, s in enumerate(self.dataset.shards) if self.scene_filter.wants_shard(s.scenes)]
         if self.shuffle:
             shards = [shards[i] for i in rng.permutation(len(shards))]
@@ -154,22 +170,30 @@ class ShardStream(IterableDataset[Batch]):
     def iter_tables(self) -> Iterator[pa.Table]:
         """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short)."""
         slot, readers = reader_slot()
-        rng = np.random.default_rng([self.seed, self.epoch, slot])
-        units = self.units(slot, readers)
+        epoch = self._current_epoch()
+        rng = np.random.default_rng([self.seed, epoch, slot])
+        units = self.units(slot, readers, epoch)
         readers_open: dict[int, pa.ipc.RecordBatchFileReader] = {}
         carry: pa.Table | None = None
         for start in range(0, len(units), self.shuffle_buffer):
             parts: list[pa.RecordBatch] = []
             for shard, b in units[start : start + self.shuffle_buffer]:
+                cached = self._cache.get((shard, b))
+                if cached is not None:
+                    parts.append(cached)
+                    continue
                 if shard not in readers_open:
-                    readers_open.clear()  # one open shard at a time
                     readers_open[shard] = self.dataset.open_shard(shard)
                 rb = readers_open[shard].get_batch(b)
                 keep = selection_mask(rb, self.selection)
                 scene_keep = self.scene_filter.mask(rb)
                 if scene_keep is not None:
                     keep = pc.and_(keep, scene_keep)
-                parts.append(rb.filter(keep))
+                rb = rb.filter(keep)
+                if self._cached_bytes + rb.nbytes <= self.cache_bytes:
+                    self._cache[(shard, b)] = rb
+                    self._cached_bytes += rb.nbytes
+                parts.append(rb)
             table = pa.Table.from_batches(parts, schema=parts[0].schema) if parts else None
             if table is None or table.num_rows == 0:
                 continue
@@ -195,7 +219,7 @@ def make_loader(stream: ShardStream, num_workers: int = 0) -> DataLoader[Batch]:
         stream,
         batch_size=None,
         num_workers=num_workers,
-        persistent_workers=False,
+        persistent_workers=num_workers > 0,
         prefetch_factor=4 if num_workers > 0 else None,
     )
 

@@ -148,6 +148,7 @@ def train(
         scene_filter=SceneFilter(held, keep_listed=False),
         shuffle_buffer=cfg.shuffle_buffer,
         drop_last=distributed,
+        cache_bytes=cfg.cache_mb << 20,
     )
     val_stream: ShardStream | None = None
     if val_shards or held:

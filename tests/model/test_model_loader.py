@@ -148,3 +148,19 @@ def test_resolve_device() -> None:
     assert resolve_device("auto").type in ("cpu", "cuda")
     with pytest.raises(ValueError, match="device"):
         resolve_device("tpu")
+
+
+def test_persistent_workers_reshuffle_each_epoch_and_cache_rows(toy_shards: Path) -> None:
+    stream = ShardStream(str(toy_shards), 40, Selection.TRAIN, shuffle=True, cache_bytes=1 << 30)
+    loader = make_loader(stream, 2)
+    epochs = [
+        [a + b for batch in loader for a, b in zip(batch.sample_id, batch.actor_id, strict=True)] for _ in range(2)
+    ]
+    assert sorted(epochs[0]) == sorted(epochs[1]) and len(set(epochs[0])) == len(epochs[0])
+    assert epochs[0] != epochs[1]
+    # in-process cache: a second pass reads nothing from disk and yields the same rows
+    local = ShardStream(str(toy_shards), 40, Selection.EVAL, cache_bytes=1 << 30)
+    first = [a + b for batch in local for a, b in zip(batch.sample_id, batch.actor_id, strict=True)]
+    assert local._cache and sorted(first) == sorted(
+        a + b for batch in local for a, b in zip(batch.sample_id, batch.actor_id, strict=True)
+    )
