@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from goalnet_data.sources.nuscenes.tables import AnnotationTable
+from goalnet_data.sources.nuscenes.annotations import AnnotationTable
 
 BUFFER_S = 0.15
 """PredictHelper's time buffer, seconds."""

@@ -95,3 +95,12 @@ class RecordReader:
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise self.error(record, index, field, f"expected a list of strings, got {value!r}")
         return value
+
+
+def resolve_ref(index: dict[str, int], rd: RecordReader, rec: dict[str, Any], i: int, field: str, table: str) -> int:
+    """The index of the record that ``field`` of ``rec`` points at, or a "dangling token" error."""
+    tok = rd.str_(rec, i, field)
+    try:
+        return index[tok]
+    except KeyError:
+        raise rd.error(rec, i, field, f"dangling token {tok!r}: no such {table}") from None

@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.sources.nuscenes.annotations import _load_annotations_pass
 from goalnet_data.sources.nuscenes.jsonstream import iter_json_list, load_json
-from goalnet_data.sources.nuscenes.tables import _load_annotations_pass
 
 RECORDS = [
     {"token": f"t{i}", "xy": [1.5 * i, -2e-7, 3], "s": 'a"b\\c\u00e9\u4e2d' * i, "n": 123456789, "b": i % 2 == 0}
@@ -113,7 +113,7 @@ def _annotation_file(path: Path, n: int) -> None:
 MEASURE = """
 import json, sys
 from pathlib import Path
-from goalnet_data.sources.nuscenes.tables import _load_annotations
+from goalnet_data.sources.nuscenes.annotations import load_annotations as _load_annotations
 
 def status(key):  # kB; VmHWM (peak) starts afresh at exec, unlike ru_maxrss, which keeps the forking parent's
     with open("/proc/self/status") as fh:

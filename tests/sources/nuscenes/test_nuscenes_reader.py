@@ -26,8 +26,8 @@ from goalnet_data.sources.nuscenes import (
     load_map_cached,
     yaw_from_quaternion,
 )
+from goalnet_data.sources.nuscenes.annotations import AnnotationTable
 from goalnet_data.sources.nuscenes.predict_helper import iterate_annotations
-from goalnet_data.sources.nuscenes.tables import AnnotationTable
 
 
 @pytest.fixture
