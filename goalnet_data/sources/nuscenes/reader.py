@@ -12,7 +12,7 @@ small per-scene tables:
 Scene construction: one frame per keyframe sample in ``next`` order (``timestamps_us`` = sample
 timestamps, which must increase strictly); one agent per instance annotated in the scene, in instance
 table order (id = instance token, category from the category name, x/y = ``translation[:2]``,
-yaw = atan2(2(wz + xy), 1 - 2(y^2 + z^2)) of the [w, x, y, z] rotation, length = ``size[1]``,
+yaw = atan2(2(wz + xy), 1 - 2(y^2 + z^2)) of the (unit) [w, x, y, z] rotation, length = ``size[1]``,
 width = ``size[0]``, valid where annotated, parked where the annotation has ``vehicle.parked``); plus,
 when the version has sensor data, the ego (id ``"ego"``, CAR, :data:`EGO_LENGTH_M` x :data:`EGO_WIDTH_M`,
 ``is_ego``) from the key-frame LIDAR_TOP ego pose of each sample. The scene's lanes, stop lines and
@@ -144,7 +144,10 @@ class NuScenesScene:
 
 
 def yaw_from_quaternion(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Yaw (rad, CCW from +x) of [w, x, y, z] quaternions: atan2(2(wz + xy), 1 - 2(y^2 + z^2)).
+    """Yaw (rad, CCW from +x) of [w, x, y, z] quaternions: the heading of the rotated +x axis.
+
+    ``atan2(2(wz + xy), w^2 + x^2 - y^2 - z^2)``, which is ``atan2(2(wz + xy), 1 - 2(y^2 + z^2))`` for unit
+    quaternions and, like the devkit's ``quaternion_yaw`` (which normalizes first), ignores the norm.
 
     Args:
         q: (..., 4) quaternions.
@@ -153,7 +156,7 @@ def yaw_from_quaternion(q: NDArray[np.float64]) -> NDArray[np.float64]:
         (...,) yaw in [-pi, pi].
     """
     w, x, y, z = np.moveaxis(np.asarray(q, dtype=np.float64), -1, 0)
-    out: NDArray[np.float64] = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    out: NDArray[np.float64] = np.arctan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
     return out
 
 

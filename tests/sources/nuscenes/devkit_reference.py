@@ -68,6 +68,10 @@ def _reference(dataroot: str, version: str, resolution: float, max_tokens: int) 
 
 
 def _agent(helper: Any, inst: str, sample: str) -> dict[str, Any]:
+    from nuscenes.eval.common.utils import quaternion_yaw
+    from pyquaternion import Quaternion
+
+    ann = helper.get_sample_annotation(inst, sample)
     past = helper.get_past_for_agent(inst, sample, 2, in_agent_frame=False)
     future = helper.get_future_for_agent(inst, sample, 6, in_agent_frame=False)
     past_long = helper.get_past_for_agent(inst, sample, 20, in_agent_frame=False)
@@ -79,6 +83,8 @@ def _agent(helper: Any, inst: str, sample: str) -> dict[str, Any]:
         "future_6s": future.tolist(),
         "future_shape": list(future.shape),
         "past_20s": past_long.tolist(),
+        "yaw": quaternion_yaw(Quaternion(ann["rotation"])),
+        "velocity": helper.get_velocity_for_agent(inst, sample),
     }
 
 

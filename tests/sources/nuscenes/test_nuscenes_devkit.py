@@ -1,8 +1,9 @@
 """Agreement with nuscenes-devkit 1.2.0, run in its own virtualenv (numpy < 2) through devkit_reference.py.
 
-Compared exactly: PredictHelper past (2 s, 20 s) and future (6 s) for prediction-split tokens and every
-annotation of one scene; get_prediction_challenge_split for all five splits; discretize_lanes at 1 m for
-every lane and lane connector (bit-equal); connectivity outgoing lists; the scene-split lists.
+Compared for prediction-split tokens and every annotation of one scene: box yaw against quaternion_yaw
+(to 1e-12) and, exactly, PredictHelper past (2 s, 20 s) and future (6 s). Also exactly:
+get_prediction_challenge_split for all five splits; discretize_lanes at 1 m for every lane and lane
+connector (bit-equal); connectivity outgoing lists; the scene-split lists.
 Skipped when the devkit venv is missing (``scripts/ci-devkit-venv.sh`` creates it).
 """
 
@@ -18,7 +19,7 @@ import pytest
 from nuscenes_handmade import make_dataroot
 from nuscenes_paths import DEVKIT_SCRIPT, REALDATA_MINI, devkit_python, has_realdata
 
-from goalnet_data.sources.nuscenes import NuScenesReader, discretize_lane, load_map
+from goalnet_data.sources.nuscenes import NuScenesReader, discretize_lane, load_map, yaw_from_quaternion
 from goalnet_data.sources.nuscenes.splits import PREDICTION_SPLITS, split_scene_names
 
 DEVKIT = devkit_python()
@@ -54,6 +55,9 @@ def compare(reader: NuScenesReader, ref: dict[str, Any]) -> dict[str, int]:
         assert ours == ref["splits"][split], split
     for agent in ref["agents"]:
         inst, sample = agent["instance"], agent["sample"]
+        ann = reader.annotation_index(inst, sample)
+        rotation = reader.tables.annotations.rotation[ann]
+        assert float(yaw_from_quaternion(rotation)) == pytest.approx(agent["yaw"], abs=1e-12)
         for ours, theirs in (
             (reader.past_for_agent(inst, sample, 2), agent["past_2s"]),
             (reader.future_for_agent(inst, sample, 6), agent["future_6s"]),

@@ -68,6 +68,9 @@ def test_yaw_from_quaternion() -> None:
     for yaw in (-3.0, -1.0, 0.0, 0.5, math.pi / 2, 3.1):
         q = np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
         assert yaw_from_quaternion(q) == pytest.approx(yaw, abs=1e-12)
+        assert yaw_from_quaternion(2.5 * q) == pytest.approx(yaw, abs=1e-12)  # the norm does not matter
+    pitched = np.array([math.cos(0.2), math.sin(0.2), 0.0, 0.0])  # roll about +x keeps the heading at 0
+    assert yaw_from_quaternion(pitched) == pytest.approx(0.0, abs=1e-15)
     assert yaw_from_quaternion(np.zeros((2, 3, 4)) + [1, 0, 0, 0]).shape == (2, 3)
 
 
