@@ -341,7 +341,13 @@ def connect(start: Pose, end: Pose, radii_m: Sequence[float] = CONNECTOR_RADII_M
     ok = [(r, p) for r, p in cands if turning_rad(p) <= limit + 1e-9 and p.length_m <= 1.6 * chord + 2.0]
     if not ok:
         ok = [min(cands, key=lambda rp: turning_rad(rp[1]))]
-    return max(ok, key=lambda rp: rp[0])[1]
+    best = max(ok, key=lambda rp: rp[0])[1]
+    if turning_rad(best) > need + 1.2 and min(radii_m) > 2.0:
+        # a loop: the poses are too close for these radii; accept a tighter turn instead
+        tight = connect(start, end, (3.5, 3.0, 2.5, 2.0))
+        if turning_rad(tight) < turning_rad(best):
+            return tight
+    return best
 
 
 def poses_array(poses: Sequence[Pose]) -> NDArray[np.float64]:

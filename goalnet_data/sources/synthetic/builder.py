@@ -126,13 +126,11 @@ class _Builder(JunctionBuilder):
             if node.roundabout:
                 out.append(RING_RADIUS_M + 14.0)
                 continue
-            if len(inc) == 2:
-                out.append(14.0)
-                continue
             angles = sorted(a for _, _, a in inc)
             gaps = [(angles[(i + 1) % len(angles)] - angles[i]) % (2 * math.pi) for i in range(len(angles))]
             hw = max(self.half_width(self.roads[ri]) for ri, _, _ in inc)
-            out.append(hw / math.tan(min(min(gaps), math.pi / 2) / 2) + 6.0)
+            s = hw / math.tan(min(min(gaps), math.pi / 2) / 2) + 6.0
+            out.append(max(s, 14.0) if len(inc) == 2 else s)
         return out
 
     def build_road(self, ri: int, setback: list[float]) -> None:

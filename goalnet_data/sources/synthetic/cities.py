@@ -58,7 +58,7 @@ def _add_stubs(
     return new_pts, stubs
 
 
-def grid_layout(seed: int, blocks_x: int = 5, blocks_y: int = 4) -> tuple[list[NodeDef], list[RoadDef]]:
+def grid_layout(seed: int, blocks_x: int = 7, blocks_y: int = 5) -> tuple[list[NodeDef], list[RoadDef]]:
     """The node/road layout of a ``grid`` city."""
     rng = np.random.default_rng([seed, 1])
     xs = np.concatenate([[0.0], np.cumsum(rng.uniform(105.0, 140.0, blocks_x - 1))])
@@ -144,11 +144,11 @@ def _on_arterial_axis(
     return False
 
 
-def organic_layout(seed: int, cols: int = 5, rows: int = 4) -> tuple[list[NodeDef], list[RoadDef]]:
+def organic_layout(seed: int, cols: int = 7, rows: int = 5) -> tuple[list[NodeDef], list[RoadDef]]:
     """The node/road layout of an ``organic`` city."""
     rng = np.random.default_rng([seed, 2])
     spacing = 155.0
-    origin = (300.0, 500.0)
+    origin = (220.0, 420.0)
     idx = {}
     pts: list[tuple[float, float]] = []
     for j in range(rows):

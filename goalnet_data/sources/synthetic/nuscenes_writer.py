@@ -114,7 +114,7 @@ class _Table:
         self.fh.write("[")
 
     def add(self, rec: dict[str, Any]) -> None:
-        self.fh.write(("\n" if self.n == 0 else ",\n") + json.dumps(rec))
+        self.fh.write(("\n" if self.n == 0 else ",\n") + json.dumps(rec, separators=(",", ":")))
         self.n += 1
 
     def close(self) -> None:
@@ -368,7 +368,7 @@ class _Writer:
 
 def _dump(path: Path, obj: Any) -> None:
     with path.open("w", encoding="utf-8") as fh:
-        json.dump(obj, fh)
+        json.dump(obj, fh, separators=(",", ":"))
         fh.write("\n")
 
 

@@ -40,7 +40,7 @@ def test_lane_specs_carry_the_arcline_geometry(net: RoadNetwork) -> None:
     graph = net.lane_graph()
     assert graph.repairs.dropped_lanes == () and graph.repairs.unknown_successors == 0
     assert len(graph) == len(net.lanes)
-    np.testing.assert_allclose(graph.length_m, [lane.length_m for lane in net.lanes], rtol=2e-3)
+    np.testing.assert_allclose(graph.length_m, [lane.length_m for lane in net.lanes], rtol=5e-3)  # 1 m chords
 
 
 def test_connectors_link_one_lane_to_another(net: RoadNetwork) -> None:
@@ -52,6 +52,15 @@ def test_connectors_link_one_lane_to_another(net: RoadNetwork) -> None:
             assert lane.junction >= 0
         if lane.right_turn_only:
             assert all(net.lanes[index[s]].turn == Turn.RIGHT for s in lane.successors)
+
+
+def test_connectors_do_not_loop(net: RoadNetwork) -> None:
+    from goalnet_data.sources.synthetic.arcline import turning_rad
+
+    for lane in net.lanes:
+        for p in lane.paths:
+            need = abs(principal_value(p.end_pose[2] - p.start_pose[2]))
+            assert turning_rad(p) <= need + 1.2, (lane.id, p)
 
 
 def test_map_lies_inside_the_devkit_canvas(net: RoadNetwork) -> None:

@@ -26,7 +26,7 @@ def test_embedded_sample_is_a_small_nuscenes_dataroot() -> None:
     assert (root / "maps" / "expansion" / f"{SAMPLE_MAP_NAME}.json").is_file()
     assert (root / "maps" / "prediction" / "prediction_scenes.json").is_file()
     size = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
-    assert size < 5_000_000
+    assert size < 6_000_000
     scenes = json.loads((root / SAMPLE_VERSION / "scene.json").read_text())
     assert len(scenes) == SAMPLE_CONFIG.num_scenes
 
