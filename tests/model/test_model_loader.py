@@ -164,3 +164,26 @@ def test_persistent_workers_reshuffle_each_epoch_and_cache_rows(toy_shards: Path
     assert local._cache and sorted(first) == sorted(
         a + b for batch in local for a, b in zip(batch.sample_id, batch.actor_id, strict=True)
     )
+
+
+def test_ddp_ranks_read_disjoint_halves(toy_shards: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import goalnet_model.loader as loader_mod
+
+    def rows_of(rank: int) -> set[str]:
+        monkeypatch.setattr(loader_mod.dist, "is_initialized", lambda: True)
+        monkeypatch.setattr(loader_mod.dist, "get_rank", lambda: rank)
+        monkeypatch.setattr(loader_mod.dist, "get_world_size", lambda: 2)
+        return {
+            a + b
+            for batch in ShardStream(str(toy_shards), 64)
+            for a, b in zip(batch.sample_id, batch.actor_id, strict=True)
+        }
+
+    r0, r1 = rows_of(0), rows_of(1)
+    monkeypatch.undo()
+    everything = {
+        a + b
+        for batch in ShardStream(str(toy_shards), 64)
+        for a, b in zip(batch.sample_id, batch.actor_id, strict=True)
+    }
+    assert r0 and r1 and not (r0 & r1) and r0 | r1 == everything
