@@ -30,7 +30,7 @@ from goalnet_data.shards.io import sha256_file
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.lanemap import locate_nuscenes_map, resolve_map
 from goalnet_data.sources.mcap.probe import LogProbe, Role, channel_role, probe_log
-from goalnet_data.sources.mcap.reader import TimeWindow, read_log
+from goalnet_data.sources.mcap.reader import TimeWindow, objects_time_range, read_log
 from goalnet_data.sources.mcap.tracks import TrackConfig, build_tracks
 
 logger = logging.getLogger(__name__)
@@ -146,12 +146,15 @@ def check_usable(probe: LogProbe, config: McapConfig) -> None:
 
 
 def _windows(probe: LogProbe, config: McapConfig) -> tuple[tuple[int | None, int | None], ...]:
-    span = (probe.end_ns - probe.start_ns) / 1e9
-    if span <= config.max_scene_s:
+    """Window cores over the objects channel's time range (one unbounded window for a short log)."""
+    if (probe.end_ns - probe.start_ns) / 1e9 <= config.max_scene_s:
+        return ((None, None),)
+    start, end = objects_time_range(probe, config.objects_topic)  # other channels may lie far outside it
+    if (end - start) / 1e9 <= config.max_scene_s:
         return ((None, None),)
     length = round(config.max_scene_s * 1e9)
-    n = math.ceil((probe.end_ns - probe.start_ns + 1) / length)
-    return tuple((probe.start_ns + k * length, probe.start_ns + (k + 1) * length) for k in range(n))
+    n = math.ceil((end - start + 1) / length)
+    return tuple((start + k * length, start + (k + 1) * length) for k in range(n))
 
 
 class McapSource:

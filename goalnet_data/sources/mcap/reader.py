@@ -291,3 +291,23 @@ def _light_states(path: str, topic: str, t: int, obj: Any) -> list[tuple[int, st
             raise SourceFormatError(path, record, f"states[{i}].state", f"expected one of {list(C.LIGHT_STATES)}")
         out.append((t, s["id"], str(state)))
     return out
+
+
+def objects_time_range(probe: LogProbe, objects_topic: str) -> tuple[int, int]:
+    """First and last log time (ns) of the messages on ``objects_topic``, without decoding them.
+
+    Raises:
+        SourceFormatError: the file is unreadable.
+    """
+    lo, hi = None, None
+    with open_log(probe.path) as fh:
+        try:
+            for _, _, message in _iter_messages(probe.path, fh, probe, {objects_topic}, set(), set(), TimeWindow()):
+                t = int(message.log_time)
+                lo = t if lo is None else min(lo, t)
+                hi = t if hi is None else max(hi, t)
+        except mcap_errors() as exc:
+            raise format_error(probe.path, "objects channel", exc) from exc
+    if lo is None or hi is None:
+        return probe.start_ns, probe.start_ns
+    return lo, hi

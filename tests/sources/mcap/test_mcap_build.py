@@ -164,3 +164,13 @@ def test_cli_build_and_one_line_failure(tmp_path: Path, toy: Scene, capsys: pyte
     assert "no .mcap files" in capsys.readouterr().err
     assert main(["build", "--source", "mcap", "--out", str(tmp_path / "x")]) == 1
     assert "--input" in capsys.readouterr().err
+
+
+def test_windows_follow_the_objects_not_other_channels(tmp_path: Path, toy: Scene) -> None:
+    tr = toy.tracks  # objects in 2020, light states at t = 0 (1970): still one scene, not decades of windows
+    shifted = dataclasses.replace(tr, timestamps_us=tr.timestamps_us + 1_600_000_000_000_000)
+    log = write_scene_mcap(tmp_path / "far.mcap", dataclasses.replace(toy, tracks=shifted))
+    src = McapSource.from_inputs([log], McapConfig(max_scene_s=60.0))
+    assert src.scene_keys() == ["far"]
+    loaded = src.load("far")
+    assert loaded.scene.traffic_lights[0].state_timestamps_us[0] == 0 and loaded.targets.any()
