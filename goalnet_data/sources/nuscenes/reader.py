@@ -1,7 +1,10 @@
 """NuScenesReader: a nuScenes dataroot (v1.0 tables + map expansion v1.3) -> :class:`Scene` records.
 
-No nuscenes-devkit. Construction reads the prediction tables once (streaming; about 20 s and a few
-hundred MB for v1.0-trainval) and indexes samples and annotations by scene. Scenes are then built from
+No nuscenes-devkit. Construction reads the prediction tables once (streaming) and indexes samples and
+annotations by scene. Measured on a trainval-sized synthetic version (1.6 M annotations in 992 MB, 2.6 M
+sample_data and ego_pose rows in 1.8 GB): 16-32 s for the annotation tables alone, about 64 s with the
+sensor tables on a busy machine, peak 398 MiB resident either way (``with_ego=False`` skips the sensor
+tables). Scenes are then built from
 small per-scene tables:
 
 - in one process: ``reader.load_scene(token)``;
