@@ -223,7 +223,22 @@ class McapSource:
                 "pipeline (TimingConfig)"
             ),
             "inputs": [{"name": e.name, "sha256": e.sha256, "bytes": e.bytes} for e in self.entries],
+            "map_files": self._map_files(),
         }
+
+    def _map_files(self) -> dict[str, str]:
+        """sha256 of the nuScenes map expansion files the logs without a lane map use (location -> hash)."""
+        out: dict[str, str] = {}
+        for e in self.entries:
+            if e.probe is None or e.problem is not None or self.config.map_root is None:
+                continue
+            if any(channel_role(ch, self.config.objects_topic)[0] == Role.LANE_MAP for ch in e.probe.channels):
+                continue
+            location = (e.probe.metadata_record(C.SCENE_INFO_METADATA) or {}).get("location", "")
+            if location and location not in out:
+                root = locate_nuscenes_map(e.path, location, self.config.map_root, "")
+                out[location] = sha256_file(root / "maps" / "expansion" / f"{location}.json")
+        return out
 
     def scene_keys(self) -> list[str]:
         """One key per log (``<stem>``) or per window (``<stem>#<k>``), in input order."""

@@ -150,6 +150,7 @@ def test_nuscenes2mcap_log_with_map_root(tmp_path: Path) -> None:
         skipped = {c["topic"] for c in rep["channels_skipped"]}
         assert skipped == {"/semantic_map"}
         assert int(loaded.scene.tracks.valid.sum()) == int(tracks.valid.sum())
+        assert list(src.describe()["map_files"]) == [MAP_NAME]  # the map's content is part of the fingerprint
 
 
 def test_cli_build_and_one_line_failure(tmp_path: Path, toy: Scene, capsys: pytest.CaptureFixture[str]) -> None:
