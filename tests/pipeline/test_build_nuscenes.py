@@ -96,7 +96,7 @@ def test_byte_identical_shards_for_any_worker_count(tmp_path: Path) -> None:
     cfg = PipelineConfig(build=BuildOptions(shard_max_rows=50))
     hashes = []
     for w in (1, 2):
-        build_dataset(NuScenesSource(embedded_dataroot(), "v1.0-mini", "prediction:train"), tmp_path / f"w{w}", cfg,
+        build_dataset(NuScenesSource(embedded_dataroot(), "v1.0-mini"), tmp_path / f"w{w}", cfg,
                       workers=w)  # fmt: skip
         hashes.append([s["sha256"] for s in json.loads((tmp_path / f"w{w}" / "manifest.json").read_text())["shards"]])
     assert len(hashes[0]) >= 2 and hashes[0] == hashes[1]
