@@ -345,7 +345,7 @@ def build_tracks(
     valid[ai, fr] = True
     parked[ai, fr] = snap.parked[rows]
     category[ai] = cat_codes[snap.category[rows]] if len(rows) else category[ai]
-    ids = [names[k] for k in ordered]
+    ids = _unique([names[k] for k in ordered])
     is_ego = np.zeros(n, dtype=bool)
     if ego is not None:
         ex, ey, eyaw, evalid = ego
@@ -381,6 +381,20 @@ def build_tracks(
     if hi is not None:
         core &= frame_times < hi
     return TrackResult(tracks, snap_times, report), core
+
+
+def _unique(names: list[str]) -> list[str]:
+    """``names`` with later repeats suffixed ``~2``, ``~3``, ... (a raw id may look like a sub-track name)."""
+    seen: set[str] = set()
+    out = []
+    for n in names:
+        m, k = n, 1
+        while m in seen:
+            k += 1
+            m = f"{n}~{k}"
+        seen.add(m)
+        out.append(m)
+    return out
 
 
 def _ego(tree: FrameTree, times_us: IntArray, cfg: TrackConfig) -> tuple[Array, Array, Array, NDArray[np.bool_]] | None:

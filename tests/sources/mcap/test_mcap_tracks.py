@@ -158,3 +158,14 @@ def test_association_never_merges_separated_objects(n: int, seed: int, step_s: f
         for lab in np.unique(labels):
             assert len({owner[j] for j in np.flatnonzero(labels == lab)}) == 1
         assert len(np.unique(labels)) == n  # and nothing fragments
+
+
+def test_sub_track_names_stay_unique(tmp_path: Path) -> None:
+    snaps = []
+    for k in range(6):
+        t = T0_NS + k * 500_000_000
+        boxes = [Box("x", 10 + k, 0.0), Box("x", 10 + k, 20.0), Box("x#1", 50 + k, 40.0)]
+        snaps.append((t, boxes))
+    c = read_log(write_log(tmp_path / "names.mcap", Log(snapshots=snaps)))
+    res, _ = build_tracks(c.snapshots, c.transforms, TrackConfig())
+    assert sorted(res.tracks.ids) == ["x#1", "x#1~2", "x#2"]
