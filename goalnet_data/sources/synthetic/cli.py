@@ -2,6 +2,9 @@
 
     goalnet-data synth --format nuscenes --out DIR [--scenes N] [--city grid|organic] [--seed S]
                        [--version-name trainval] [--overwrite] [--stats-json FILE]
+    goalnet-data synth --format mcap --out DIR [--mcap-variant goalnet|nuscenes2mcap] ...
+
+``--format mcap`` hands the same world to the MCAP writer (``goalnet_data.sources.mcap.writer.write_world_mcap``).
 
 Bad input gives a one-line error and exit code 2: an existing non-empty ``--out`` (unless ``--overwrite``),
 a count that is not a positive integer, an unknown city style or format.
@@ -23,7 +26,8 @@ from goalnet_data.sources.synthetic.world import WorldConfig
 
 logger = logging.getLogger(__name__)
 
-FORMATS = ("nuscenes",)
+FORMATS = ("nuscenes", "mcap")
+MCAP_VARIANTS = ("goalnet", "nuscenes2mcap")
 
 
 def register(subparsers: Any) -> None:
@@ -36,7 +40,9 @@ def register(subparsers: Any) -> None:
         "in a real on-disk format. Deterministic for a seed. Map names: grid -> boston-seaport, "
         "organic -> singapore-onenorth (nuscenes-devkit accepts only its four location names).",
     )
-    p.add_argument("--format", default="nuscenes", help="output format: nuscenes (default)")
+    p.add_argument("--format", default="nuscenes", help="output format: nuscenes (default) or mcap")
+    p.add_argument("--mcap-variant", default="goalnet",
+                   help="with --format mcap: goalnet (lane map in the logs, default) or nuscenes2mcap")
     p.add_argument("--out", required=True, help="output directory (must be absent or empty unless --overwrite)")
     p.add_argument("--scenes", default="10", help="number of 20 s scenes (default 10)")
     p.add_argument("--city", default="grid", help="city style: grid (default) or organic")
@@ -75,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
     seed = _count(args.seed, "--seed", 0)
     if isinstance(seed, str):
         return _fail(seed)
+    if args.format == "mcap" and args.mcap_variant not in MCAP_VARIANTS:
+        return _fail(f"unknown MCAP variant {args.mcap_variant!r} (choose {' or '.join(MCAP_VARIANTS)})")
     from goalnet_data.sources.synthetic.nuscenes_writer import write_nuscenes
 
     config = WorldConfig(style=styles[args.city], num_scenes=scenes, seed=seed)
@@ -85,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
         if done % step == 0 or done == total:
             logger.info("scene %d/%d (%.1f s)", done, total, time.perf_counter() - started)
 
+    if args.format == "mcap":
+        return _run_mcap(args, config, progress, started)
     try:
         stats = write_nuscenes(config, args.out, version=args.version_name, overwrite=args.overwrite,
                                progress=progress)
@@ -106,4 +116,23 @@ def run(args: argparse.Namespace) -> int:
     print(f"  off-map     {stats['non_map_compliant_tracks']} non-map-compliant vehicle tracks "
           f"({100 * stats['non_map_compliant_share']:.1f} % of moving vehicles)")
     print(f"  stats       {Path(args.out) / 'synth_stats.json'}")
+    return 0
+
+
+def _run_mcap(args: argparse.Namespace, config: WorldConfig, progress: Any, started: float) -> int:
+    try:
+        from goalnet_data.sources.mcap.writer import write_world_mcap
+    except ImportError as exc:
+        return _fail(f"format mcap is not available in this installation ({exc})")
+    try:
+        stats = write_world_mcap(config, args.out, variant=args.mcap_variant, overwrite=args.overwrite,
+                                 progress=progress)
+    except (GoalnetError, ValueError, OSError) as exc:
+        return _fail(str(exc))
+    seconds = time.perf_counter() - started
+    if args.stats_json:
+        Path(args.stats_json).write_text(json.dumps(stats, indent=1) + "\n")
+    print(f"wrote {args.out} (mcap, variant {args.mcap_variant}, map {MAP_NAME_OF_STYLE[config.style]})")
+    print(f"  scenes      {stats.get('scenes')} in {seconds:.1f} s, {len(stats.get('files', []))} MCAP files, "
+          f"{stats.get('entities')} tracked entities")
     return 0

@@ -32,6 +32,7 @@ def test_synth_writes_a_dataset_and_stats(tmp_path: Path, capsys: pytest.Capture
         (["--seed", "1.5"], "--seed must be an integer"),
         (["--city", "suburb"], "unknown city style 'suburb' (choose grid or organic)"),
         (["--format", "kitti"], "unknown format 'kitti'"),
+        (["--format", "mcap", "--mcap-variant", "ros2"], "unknown MCAP variant 'ros2'"),
         (["--version-name", "a/b"], "invalid version name"),
     ],
 )
@@ -52,3 +53,11 @@ def test_non_empty_output_needs_overwrite(tmp_path: Path, capsys: pytest.Capture
     assert "exists and is not empty" in capsys.readouterr().err
     assert main(["synth", "--out", str(out), "--scenes", "1", "--overwrite"]) == 0
     assert not (out / "x").exists()
+
+
+def test_synth_mcap_hands_the_world_to_the_mcap_writer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("goalnet_data.sources.mcap.writer")
+    out = tmp_path / "logs"
+    assert main(["synth", "--format", "mcap", "--out", str(out), "--scenes", "1", "--seed", "2"]) == 0
+    assert "mcap" in capsys.readouterr().out
+    assert len(list(out.rglob("*.mcap"))) == 1
