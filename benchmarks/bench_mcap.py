@@ -157,7 +157,7 @@ write_world_mcap(cfg, {str(tmp / "mcapw")!r})
 out = {{}}
 for name, src in (("nuscenes", NuScenesSource({str(tmp / "nusc")!r}, "v1.0-trainval")),
                   ("mcap", McapSource.from_inputs([{str(tmp / "mcapw")!r}]))):
-    t = time.perf_counter(); r = build_dataset(src, {str(tmp)!r} + "/out-" + name, PipelineConfig(), workers=1)
+    t = time.perf_counter(); r = build_dataset(src, {str(tmp)!r} + "/out-world-" + name, PipelineConfig(), workers=1)
     s = time.perf_counter() - t
     out[name] = {{"rows": r.rows, "seconds": round(s, 2), "samples_per_s": round(r.rows / s, 1)}}
 print(json.dumps(out))

@@ -21,7 +21,6 @@ corrupt raises :class:`~goalnet_data.errors.SourceFormatError` with a one-line m
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import io
 import json
 import logging
@@ -206,27 +205,17 @@ def _iter_messages(
     if not topics:
         return
     if probe.has_index:
-        from mcap.reader import SeekingReader
-
-        reader = SeekingReader(fh, validate_crcs=True)
-        params = inspect.signature(reader.iter_messages).parameters
-
-        def span(start: int | None, end: int | None) -> dict[str, Any]:
-            if "starting_at" in params:
-                return {"starting_at": start, "ending_before": end}
-            return {"start_time": start, "end_time": end}  # pragma: no cover - mcap < 1.5
-
         starts = [win.objects[0], win.transforms[0]]
         ends = [win.objects[1], win.transforms[1]]
         start = None if None in starts else min(s for s in starts if s is not None)
         end = None if None in ends else max(e for e in ends if e is not None)
-        for group, rng in (
-            (untimed, span(None, None)),
-            (until_end - untimed, span(None, win.objects[1])),
-            (topics - untimed - until_end, span(start, end)),
+        for group, lo, hi in (
+            (untimed, None, None),
+            (until_end - untimed, None, win.objects[1]),
+            (topics - untimed - until_end, start, end),
         ):
             if group:
-                yield from reader.iter_messages(topics=sorted(group), log_time_order=False, **rng)
+                yield from _iter_indexed(fh, group, lo, hi)
         return
     from mcap.records import Channel, Message, Schema
 
@@ -241,6 +230,42 @@ def _iter_messages(
             schemas[rec.id] = rec
         elif isinstance(rec, Channel):
             channels[rec.id] = rec
+
+
+def _iter_indexed(
+    fh: io.BufferedReader, topics: set[str], lo: int | None, hi: int | None
+) -> Iterator[tuple[Any, Any, Any]]:
+    """Messages of ``topics`` with log time in [lo, hi), through the chunk index, one chunk in memory at a time.
+
+    (``SeekingReader.iter_messages(log_time_order=False)`` queues every chunk's messages before yielding any.)
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.reader import SeekingReader
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    fh.seek(0)
+    summary = SeekingReader(fh, validate_crcs=True).get_summary()
+    if summary is None:  # pragma: no cover - the probe found an index
+        return
+    wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
+    chunks = []
+    for ci in summary.chunk_indexes:
+        if (lo is not None and ci.message_end_time < lo) or (hi is not None and ci.message_start_time >= hi):
+            continue
+        if ci.message_index_offsets and not wanted.intersection(ci.message_index_offsets):
+            continue
+        chunks.append(ci)
+    for ci in sorted(chunks, key=lambda c: c.chunk_start_offset):
+        fh.seek(ci.chunk_start_offset + 1 + 8)
+        chunk = Chunk.read(ReadDataStream(fh))
+        for rec in breakup_chunk(chunk, validate_crc=True):
+            if not isinstance(rec, Message) or rec.channel_id not in wanted:
+                continue
+            if (lo is not None and rec.log_time < lo) or (hi is not None and rec.log_time >= hi):
+                continue
+            channel = summary.channels[rec.channel_id]
+            yield summary.schemas.get(channel.schema_id), channel, rec
 
 
 def _decode(
