@@ -8,7 +8,7 @@ Layout written under the output directory::
     maps/expansion/<map>.json  map expansion v1.3 (the other three devkit locations as empty maps, because
                                the devkit's rasterizer and OffRoadRate open all four)
     maps/prediction/prediction_scenes.json   scene name -> ["<instance>_<sample>", ...]
-    synth_stats.json           generation statistics and the config
+    synth_stats.json           generation statistics, the config and each scene's prediction split
 
 Conventions as in nuScenes: 2 Hz keyframes, microsecond timestamps, sizes ``[width, length, height]``,
 quaternions ``[w, x, y, z]``, prev/next chains per scene (samples) and per instance (annotations, skipping
@@ -140,6 +140,7 @@ class _Writer:
         self.logs: dict[int, dict[str, Any]] = {}
         self.calib: dict[int, str] = {}
         self.prediction: dict[str, list[str]] = {}
+        self.splits: dict[str, str] = {}
         self.stats: Counter[str] = Counter()
         self.categories: Counter[str] = Counter()
 
@@ -279,6 +280,7 @@ class _Writer:
                 if tr.valid[a, k : k + FUTURE_KEYFRAMES + 1].all():
                     preds.append(f"{tr.ids[a]}_{sample_tokens[k]}")
         self.prediction[sc.name] = preds
+        self.splits[sc.name] = sc.split
         self._scene_stats(sc, agents)
 
     def _scene_stats(self, sc: SyntheticScene, agents: list[int]) -> None:
@@ -363,6 +365,7 @@ class _Writer:
             "prediction_entries": sum(len(v) for v in self.prediction.values()),
             "categories": dict(sorted(self.categories.items())),
             "map_name": self.net.map_name,
+            "scene_splits": dict(self.splits),
         }
 
 

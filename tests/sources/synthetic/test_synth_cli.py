@@ -17,6 +17,7 @@ def test_synth_writes_a_dataset_and_stats(tmp_path: Path, capsys: pytest.Capture
     for key in ("scenes", "samples", "vehicles", "lanes", "intersection_kinds", "non_map_compliant_share"):
         assert key in s
     assert s["scenes"] == 2 and s["samples"] == 80 and s["intersection_kinds"]
+    assert sorted(s["scene_splits"].values()) == ["train", "train_val"]
     saved = json.loads((out / "synth_stats.json").read_text())
     assert saved["stats"] == s and saved["config"]["seed"] == 7 and saved["config"]["style"] == "organic"
     assert (out / "maps/expansion/singapore-onenorth.json").exists()
