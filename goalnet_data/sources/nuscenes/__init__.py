@@ -11,19 +11,20 @@ Supported:
   ``train_track`` (the devkit's lists, ``scene_splits.json``), and the prediction challenge splits
   ``mini_train``, ``mini_val``, ``train``, ``train_val``, ``val`` exactly as ``get_prediction_challenge_split``.
 - maps: any ``maps/expansion/<name>.json`` of version >= 1.3: lanes and lane connectors from ``arcline_path_3``
-  with the devkit's arithmetic (:mod:`.arcline`, bit-equal ``discretize_lanes``), successors, lane types,
-  intersections, stop lines by type, traffic lights (no states).
+  with the devkit's arithmetic (:mod:`goalnet_data.geometry.arcline`, bit-equal ``discretize_lanes``),
+  successors, lane types, intersections, stop lines by type, traffic lights (no states).
 - PredictHelper's ``get_past_for_agent`` / ``get_future_for_agent`` (``in_agent_frame=False``), exactly.
 
 Bad input raises :class:`~goalnet_data.errors.SourceFormatError` naming file, record (token) and field.
 
 Modules: :mod:`.jsonstream` (bounded-memory JSON list streaming), :mod:`.tables` (the prediction tables as
 compact arrays), :mod:`.ego` (ego poses at keyframes), :mod:`.splits` (scene and prediction splits),
-:mod:`.arcline` (the devkit's arcline math), :mod:`.map_expansion` (lanes, connectivity, stop lines,
-traffic lights), :mod:`.predict_helper` (PredictHelper past/future semantics), :mod:`.reader` (the API).
+:mod:`goalnet_data.geometry.arcline` (the devkit's arcline math), :mod:`.map_expansion` (lanes,
+connectivity, stop lines, traffic lights), :mod:`.predict_helper` (PredictHelper past/future semantics),
+:mod:`.reader` (the API).
 """
 
-from goalnet_data.sources.nuscenes.arcline import ArclinePath, discretize, discretize_lane, pose_at, sample_lane
+from goalnet_data.geometry.arcline import ArclinePath, discretize, discretize_lane, pose_at, sample_lane
 from goalnet_data.sources.nuscenes.map_expansion import MapData, available_maps, load_map, load_map_cached
 from goalnet_data.sources.nuscenes.reader import (
     EGO_ID,

@@ -3,12 +3,13 @@
 What is read, and the rules used:
 
 - **Lanes**: every ``lane`` and ``lane_connector`` record is one lane of the :class:`LaneGraph`, with the
-  record token as id. Its centerline comes from its ``arcline_path_3`` entry (:mod:`.arcline`): each path
-  is sampled at ``ceil(L / resolution_m) + 1`` evenly spaced points (the devkit's ``discretize`` rule,
-  spacing ``h <= resolution_m``, default 0.25 m) and junction duplicates are dropped. The chord error is
-  bounded by the sagitta ``h^2 / (8 R)``: < 1 mm for R >= 8 m at 0.25 m (the polyline is also about
-  ``h^3 / (24 R^2)`` shorter per chord: 0.4 mm on a 90-degree, 10 m-radius turn). For exactly spaced points use
-  :attr:`MapData.arclines` with :func:`.arcline.sample_lane`.
+  record token as id. Its centerline comes from its ``arcline_path_3`` entry
+  (:mod:`goalnet_data.geometry.arcline`): each path is sampled at ``ceil(L / resolution_m) + 1`` evenly
+  spaced points (the devkit's ``discretize`` rule, spacing ``h <= resolution_m``, default 0.25 m) and
+  junction duplicates are dropped. The chord error is bounded by the sagitta ``h^2 / (8 R)``: < 1 mm for
+  R >= 8 m at 0.25 m (the polyline is also about ``h^3 / (24 R^2)`` shorter per chord: 0.4 mm on a 90-degree,
+  10 m-radius turn). For exactly spaced points use :attr:`MapData.arclines` with
+  :func:`goalnet_data.geometry.arcline.sample_lane`.
 - **Successors**: ``connectivity[token]["outgoing"]``; tokens naming no lane are tolerated and counted by
   :meth:`LaneGraph.from_specs`. A lane missing from ``connectivity`` has no successors.
 - **lane_type**: ``CAR`` -> VEHICLE, ``BIKE`` -> BIKE, ``BUS`` -> BUS; a missing field means CAR.
@@ -42,10 +43,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.geometry.arcline import SHAPES, ArclinePath, lane_centerline
+from goalnet_data.geometry.polygon import distance_to_polygon, points_in_polygon
 from goalnet_data.map import LaneGraph, LaneSpec, LaneType, StopLine, StopLineType, TrafficLight
-from goalnet_data.sources.nuscenes.arcline import SHAPES, ArclinePath, lane_centerline
 from goalnet_data.sources.nuscenes.jsonstream import load_json
-from goalnet_data.sources.nuscenes.polygons import distance_to_polygon, points_in_polygon
 from goalnet_data.sources.nuscenes.records import RecordReader
 
 logger = logging.getLogger(__name__)

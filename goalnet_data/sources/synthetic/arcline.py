@@ -1,10 +1,8 @@
-"""Arcline paths (nuScenes map expansion ``arcline_path_3``): Dubins-style curves made of three parts.
+"""Building lanes from arcline paths: constant-curvature pieces and Dubins connectors.
 
-An arcline path starts at a pose ``(x, y, yaw)`` and runs through three constant-curvature parts whose turn
-directions are given by ``shape`` (``L`` = left / counter-clockwise, ``R`` = right, ``S`` = straight) and
-whose lengths are ``segment_length``; all curved parts share ``radius``. The evaluation below repeats the
-arithmetic of nuscenes-devkit 1.2.0 (``arcline_path_utils``) operation for operation, in pure Python
-``math``, so that a centerline discretized here is bit-equal to ``NuScenesMap.discretize_lanes``.
+The arcline record itself and its devkit-exact evaluation live in :mod:`goalnet_data.geometry.arcline`
+(shared with the nuScenes map reader), so that a centerline discretized here is bit-equal to
+``NuScenesMap.discretize_lanes``.
 
 Lanes are built from *pieces*: one constant-curvature part each (a straight, a left arc or a right arc),
 exported as one arcline path per piece. Pieces can be offset sideways (parallel lanes of a road) and
@@ -16,148 +14,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-Pose = tuple[float, float, float]
-"""``(x_m, y_m, yaw_rad)`` in the world frame."""
-
-STRAIGHT_RADIUS_M = 999.999
-"""Radius nuScenes writes for straight lanes (the curved parts then have zero length)."""
-
-SHAPES = ("LSL", "LSR", "RSL", "RSR", "LRL", "RLR")
-
-
-def principal_value(angle_rad: float) -> float:
-    """Wrap an angle to [-pi, pi) exactly as the devkit does."""
-    interval_min = -math.pi
-    two_pi = 2 * math.pi
-    return (angle_rad - interval_min) % two_pi + interval_min
-
-
-def segment_signs(shape: str) -> tuple[int, int, int]:
-    """Curvature signs (+1 left, -1 right, 0 straight) of the three parts of ``shape``."""
-    s0 = 1 if shape in ("LRL", "LSL", "LSR") else -1
-    s1 = 1 if shape == "RLR" else (-1 if shape == "LRL" else 0)
-    s2 = 1 if shape in ("LRL", "LSL", "RSL") else -1
-    return s0, s1, s2
-
-
-def _step(k: float, step: float) -> Pose:
-    # devkit get_transformation_at_step with the Lie algebra element (1, 0, k)
-    theta = k * step
-    ctheta = math.cos(theta)
-    stheta = math.sin(theta)
-    if abs(k) < 1e-6:
-        return 1.0 * step, 0.0 * step, theta
-    new_x = (0.0 * (ctheta - 1.0) + 1.0 * stheta) / k
-    new_y = (1.0 * (1.0 - ctheta) + 0.0 * stheta) / k
-    return new_x, new_y, theta
-
-
-def _compose(pose: Pose, t: Pose) -> Pose:
-    new_x = math.cos(pose[2]) * t[0] - math.sin(pose[2]) * t[1] + pose[0]
-    new_y = math.sin(pose[2]) * t[0] + math.cos(pose[2]) * t[1] + pose[1]
-    return new_x, new_y, principal_value(pose[2] + t[2])
-
-
-@dataclasses.dataclass(frozen=True)
-class ArclinePath:
-    """One ``arcline_path_3`` record.
-
-    Attributes:
-        start_pose: ``(x, y, yaw)`` at the start.
-        shape: one of :data:`SHAPES`.
-        radius: radius of the curved parts, metres, > 0.
-        segment_length: lengths of the three parts, metres, each >= 0, sum > 0.
-    """
-
-    start_pose: Pose
-    shape: str
-    radius: float
-    segment_length: tuple[float, float, float]
-
-    def __post_init__(self) -> None:
-        """Check the record."""
-        if self.shape not in SHAPES:
-            raise ValueError(f"ArclinePath: shape must be one of {SHAPES}, got {self.shape!r}")
-        if not self.radius > 0:
-            raise ValueError(f"ArclinePath: radius must be > 0, got {self.radius}")
-        seg = tuple(float(s) for s in self.segment_length)
-        if len(seg) != 3 or min(seg) < 0 or not sum(seg) > 0:
-            raise ValueError(f"ArclinePath: segment_length must be 3 lengths >= 0 with a positive sum, got {seg}")
-        pose = tuple(float(v) for v in self.start_pose)
-        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
-            raise ValueError(f"ArclinePath: start_pose must be 3 finite numbers, got {self.start_pose}")
-        object.__setattr__(self, "segment_length", seg)
-        object.__setattr__(self, "start_pose", pose)
-        object.__setattr__(self, "radius", float(self.radius))
-
-    @property
-    def length_m(self) -> float:
-        """Total length (the devkit's ``sum(segment_length)``)."""
-        return sum(self.segment_length)
-
-    def pose_at(self, s_m: float) -> Pose:
-        """Pose at arc length ``s_m`` (clamped to the path), as devkit ``pose_at_length``."""
-        pos = max(0.0, min(s_m, self.length_m))
-        result = self.start_pose
-        signs = segment_signs(self.shape)
-        for i in range(3):
-            length = self.segment_length[i]
-            k = signs[i] / self.radius
-            if pos <= length:
-                return _compose(result, _step(k, pos))
-            result = _compose(result, _step(k, length))
-            pos -= length
-        return result
-
-    @property
-    def end_pose(self) -> Pose:
-        """Pose at the end."""
-        return self.pose_at(self.length_m)
-
-    def discretize(self, resolution_m: float) -> list[Pose]:
-        """Poses every ``<= resolution_m`` metres including both ends, exactly as devkit ``discretize``."""
-        path_length = self.length_m
-        n_points = int(max(math.ceil(path_length / resolution_m) + 1.5, 2))
-        h = path_length / (n_points - 1)
-        seg = self.segment_length
-        cumulative = [seg[0], seg[0] + seg[1], path_length + h]
-        signs = segment_signs(self.shape)
-        ks = [signs[0] / self.radius, signs[1] / self.radius, signs[2] / self.radius]
-        anchor = self.start_pose
-        g_i = 0
-        g_s = 0.0
-        out: list[Pose] = []
-        for step in range(n_points):
-            s = step * h
-            if s > cumulative[g_i]:
-                anchor = self.pose_at(s)
-                g_s = s
-                g_i += 1
-            out.append(_compose(anchor, _step(ks[g_i], s - g_s)))
-        return out
-
-    def to_record(self) -> dict[str, Any]:
-        """The map-expansion JSON record."""
-        return {
-            "start_pose": list(self.start_pose),
-            "end_pose": list(self.end_pose),
-            "shape": self.shape,
-            "radius": self.radius,
-            "segment_length": list(self.segment_length),
-        }
-
-
-def discretize_lane(paths: Sequence[ArclinePath], resolution_m: float) -> list[Pose]:
-    """Concatenated discretization of a lane's paths (junction poses duplicated), as devkit ``discretize_lane``."""
-    out: list[Pose] = []
-    for p in paths:
-        out.extend(p.discretize(resolution_m))
-    return out
+from goalnet_data.geometry.arcline import (
+    STRAIGHT_RADIUS_M,
+    ArclinePath,
+    Pose,
+    principal_value,
+    segment_signs,
+)
 
 
 @dataclasses.dataclass(frozen=True)

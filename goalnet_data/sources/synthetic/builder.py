@@ -17,16 +17,9 @@ import math
 
 import numpy as np
 
+from goalnet_data.geometry.arcline import ArclinePath, Pose, principal_value
 from goalnet_data.map.controls import StopLineType
-from goalnet_data.sources.synthetic.arcline import (
-    ArclinePath,
-    Piece,
-    Pose,
-    connect,
-    pieces_from_arcline,
-    principal_value,
-    straight,
-)
+from goalnet_data.sources.synthetic.arcline import Piece, connect, pieces_from_arcline, straight
 from goalnet_data.sources.synthetic.junctions import JunctionBuilder
 from goalnet_data.sources.synthetic.layout import (
     LANE_WIDTH_M,

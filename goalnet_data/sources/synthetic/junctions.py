@@ -9,8 +9,9 @@ import math
 
 import numpy as np
 
+from goalnet_data.geometry.arcline import Pose, principal_value
 from goalnet_data.map.controls import StopLineType
-from goalnet_data.sources.synthetic.arcline import Piece, Pose, connect, principal_value
+from goalnet_data.sources.synthetic.arcline import Piece, connect
 from goalnet_data.sources.synthetic.layout import LANE_WIDTH_M, RING_RADIUS_M, Approach, LaneDraft, NodeDef
 from goalnet_data.sources.synthetic.network import (
     AreaRecord,

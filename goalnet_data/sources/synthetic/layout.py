@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from goalnet_data.geometry.arcline import ArclinePath
 from goalnet_data.map.controls import StopLineType
-from goalnet_data.sources.synthetic.arcline import ArclinePath
 from goalnet_data.sources.synthetic.network import Control, Turn
 
 LANE_WIDTH_M = 3.5

@@ -15,10 +15,10 @@ import hashlib
 import numpy as np
 from numpy.typing import NDArray
 
+from goalnet_data.geometry.arcline import ArclinePath, discretize_lane
 from goalnet_data.geometry.polyline import remove_repeated_points
 from goalnet_data.map.controls import StopLineType
 from goalnet_data.map.lane_graph import LaneGraph, LaneSpec, LaneType
-from goalnet_data.sources.synthetic.arcline import ArclinePath, discretize_lane, poses_array
 
 Array = NDArray[np.float64]
 
@@ -123,7 +123,7 @@ class MapLane:
 
     def poses(self, resolution_m: float = CENTERLINE_RESOLUTION_M) -> Array:
         """(N, 3) ``[x, y, yaw]`` devkit-exact discretization, junction poses duplicated as the devkit does."""
-        return poses_array(discretize_lane(self.paths, resolution_m))
+        return discretize_lane(self.paths, resolution_m)
 
     def centerline(self, resolution_m: float = CENTERLINE_RESOLUTION_M) -> Array:
         """(K, 2) centerline: :meth:`poses` xy with repeated (junction) points removed."""

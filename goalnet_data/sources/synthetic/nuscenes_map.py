@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from goalnet_data.sources.synthetic.arcline import STRAIGHT_RADIUS_M, ArclinePath, poses_array
+from goalnet_data.geometry.arcline import STRAIGHT_RADIUS_M, ArclinePath
+from goalnet_data.sources.synthetic.arcline import poses_array
 from goalnet_data.sources.synthetic.network import CANVAS_EDGE_M, JunctionKind, MapLane, RoadNetwork, token
 from goalnet_data.sources.synthetic.polygons import lane_polygon
 

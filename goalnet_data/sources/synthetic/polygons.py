@@ -67,17 +67,3 @@ def lane_polygon(poses: Array, width_m: float) -> Array:
     left = offset_polyline(poses, width_m / 2)
     right = offset_polyline(poses, -width_m / 2)
     return np.concatenate([left, right[::-1]])
-
-
-def point_in_polygon(points: Array, polygon: Array) -> NDArray[np.bool_]:
-    """(N,) bool, each of ``points`` (N, 2) lies inside ``polygon`` (V, 2) (even-odd rule)."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    poly = np.asarray(polygon, dtype=np.float64)
-    x, y = pts[:, 0:1], pts[:, 1:2]
-    x0, y0 = poly[:, 0], poly[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    cond = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xi = x0 + (y - y0) * (x1 - x0) / np.where(y1 == y0, 1e-30, y1 - y0)
-    inside: NDArray[np.bool_] = (cond & (x < xi)).sum(axis=1) % 2 == 1
-    return inside

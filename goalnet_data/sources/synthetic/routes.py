@@ -13,9 +13,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from goalnet_data.geometry.polygon import points_in_polygon
 from goalnet_data.sources.synthetic.arcline import connect, poses_array
 from goalnet_data.sources.synthetic.network import RoadNetwork
-from goalnet_data.sources.synthetic.polygons import point_in_polygon
 from goalnet_data.sources.synthetic.simmap import SimMap, turn_weight
 
 Array = NDArray[np.float64]
@@ -261,7 +261,7 @@ def crossing_gates(net: RoadNetwork, routes: list[Route], crossings: list[int]) 
             box = np.flatnonzero(((r.xy >= lo) & (r.xy <= hi)).all(axis=1))
             if not len(box):
                 continue
-            inside = box[point_in_polygon(r.xy[box], poly)]
+            inside = box[points_in_polygon(r.xy[box], poly)]
             if len(inside):
                 out[i].append((float(inside[0]) * ROUTE_STEP_M, float(inside[-1]) * ROUTE_STEP_M, c))
     for g in out:

@@ -5,17 +5,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from goalnet_data.sources.synthetic.arcline import (
-    STRAIGHT_RADIUS_M,
-    ArclinePath,
-    Piece,
-    connect,
-    discretize_lane,
-    dubins,
-    principal_value,
-    straight,
-    turning_rad,
-)
+from goalnet_data.geometry.arcline import STRAIGHT_RADIUS_M, ArclinePath, discretize_lane, principal_value
+from goalnet_data.sources.synthetic.arcline import Piece, connect, dubins, straight, turning_rad
 
 coord = st.floats(-80, 80, allow_nan=False)
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
@@ -59,7 +50,8 @@ def test_discretize_spacing_and_count_follow_the_devkit_rule() -> None:
     [
         (dict(start_pose=(0, 0, 0), shape="SSS", radius=1.0, segment_length=(1, 0, 0)), "shape"),
         (dict(start_pose=(0, 0, 0), shape="LSL", radius=0.0, segment_length=(1, 0, 0)), "radius"),
-        (dict(start_pose=(0, 0, 0), shape="LSL", radius=1.0, segment_length=(0, 0, 0)), "segment_length"),
+        # zero-length parts (even all three) are valid records, as in the devkit; negative ones are not
+        (dict(start_pose=(0, 0, 0), shape="LSL", radius=1.0, segment_length=(1, -0.5, 0)), "segment_length"),
         (dict(start_pose=(0, float("nan"), 0), shape="LSL", radius=1.0, segment_length=(1, 0, 0)), "start_pose"),
     ],
 )

@@ -4,8 +4,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from goalnet_data.geometry.arcline import principal_value
 from goalnet_data.map.controls import StopLineType
-from goalnet_data.sources.synthetic.arcline import principal_value
 from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import CANVAS_EDGE_M, CityStyle, JunctionKind, RoadNetwork, Turn
 

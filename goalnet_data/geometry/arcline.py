@@ -1,4 +1,6 @@
-"""Arcline paths of the nuScenes map expansion v1.3 (``arcline_path_3``) and their discretization.
+"""Arcline paths (the nuScenes map expansion v1.3 ``arcline_path_3`` record) and their discretization.
+
+Shared by the nuScenes map reader and the synthetic-world generator, which writes such records.
 
 An arcline path starts at a pose ``(x, y, yaw)`` and runs through three constant-curvature parts whose
 turn directions are given by ``shape`` (``L`` = left / counter-clockwise, ``R`` = right, ``S`` =
@@ -22,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,6 +34,9 @@ Pose = tuple[float, float, float]
 
 SHAPES = ("LSL", "LSR", "RSL", "RSR", "LRL", "RLR")
 """The arcline shapes the map expansion uses."""
+
+STRAIGHT_RADIUS_M = 999.999
+"""Radius nuScenes writes for straight lanes (the curved parts then have zero or tiny length)."""
 
 _STRAIGHT_CURVATURE = 1e-6
 """Below this |curvature| (1/m) a part is evaluated as a straight line, as the devkit does."""
@@ -68,16 +74,20 @@ class ArclinePath:
     segment_length: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        """Check the fields; raises ValueError naming the bad one."""
-        if len(self.start_pose) != 3 or not all(math.isfinite(v) for v in self.start_pose):
+        """Check the fields (raises ValueError naming the bad one) and store them as float tuples."""
+        pose = tuple(float(v) for v in self.start_pose)
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f"arcline path: start_pose must be 3 finite numbers, got {self.start_pose}")
         if self.shape not in SHAPES:
             raise ValueError(f"arcline path: shape must be one of {SHAPES}, got {self.shape!r}")
         if not (math.isfinite(self.radius) and self.radius > 0):
             raise ValueError(f"arcline path: radius must be finite and > 0, got {self.radius}")
-        seg = self.segment_length
+        seg = tuple(float(v) for v in self.segment_length)
         if len(seg) != 3 or not all(math.isfinite(v) and v >= 0 for v in seg):
             raise ValueError(f"arcline path: segment_length must be 3 finite numbers >= 0, got {seg}")
+        object.__setattr__(self, "start_pose", pose)
+        object.__setattr__(self, "segment_length", seg)
+        object.__setattr__(self, "radius", float(self.radius))
 
     @property
     def length_m(self) -> float:
@@ -88,6 +98,29 @@ class ArclinePath:
         """Signed curvatures ``k_i = sign_i / radius`` (1/m) of the three parts."""
         s0, s1, s2 = segment_signs(self.shape)
         return s0 / self.radius, s1 / self.radius, s2 / self.radius
+
+    def pose_at(self, s_m: float) -> Pose:
+        """:func:`pose_at` of this path."""
+        return pose_at(self, s_m)
+
+    @property
+    def end_pose(self) -> Pose:
+        """Pose at the end (the record's ``end_pose``)."""
+        return pose_at(self, self.length_m)
+
+    def discretize(self, resolution_m: float) -> list[Pose]:
+        """:func:`discretize` of this path."""
+        return discretize(self, resolution_m)
+
+    def to_record(self) -> dict[str, Any]:
+        """The map-expansion JSON record."""
+        return {
+            "start_pose": list(self.start_pose),
+            "end_pose": list(self.end_pose),
+            "shape": self.shape,
+            "radius": self.radius,
+            "segment_length": list(self.segment_length),
+        }
 
 
 def _step(k: float, step: float) -> Pose:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from goalnet_data.sources.nuscenes.arcline import (
+from goalnet_data.geometry.arcline import (
     SHAPES,
     ArclinePath,
     discretize,

@@ -1,4 +1,4 @@
-"""Small vectorized polygon predicates for the map reader (no shapely dependency).
+"""Small vectorized polygon predicates (no shapely dependency).
 
 Polygons are (V, 2) float64 vertex arrays, closed implicitly (the last vertex connects to the first);
 holes are not represented.
