@@ -3,7 +3,8 @@
 One log is one scene (``scene_id`` = the file stem), unless it is longer than ``McapConfig.max_scene_s``:
 then it is cut into windows of that length (keys ``<stem>#<k>``), each read with a context margin before
 and after so that the samples of its core have full history and future, and only frames inside the core
-get samples. Sample ids are ``<stem>@<timestamp_us>``. The rules that turn snapshots into frames and tracks
+get samples (an indexed log reads only the chunks of each window; a log without an index is read linearly
+once per window). Sample ids are ``<stem>@<timestamp_us>``. The rules that turn snapshots into frames and tracks
 (:mod:`.tracks`) and their parameters are part of :meth:`McapSource.describe`, hence of the build
 fingerprint, as are the sha256 of every input file and the contract version.
 

@@ -87,7 +87,14 @@ def scene_update(boxes: Sequence[Box], delete_all: bool = True) -> bytes:
     return msg.SerializeToString()
 
 
-def write_log(path: Path, log: Log, compression: str = "zstd", summary: bool = True, chunk_size: int = 1 << 16) -> Path:
+def write_log(
+    path: Path,
+    log: Log,
+    compression: str = "zstd",
+    summary: bool = True,
+    chunk_size: int = 1 << 16,
+    chunked: bool = True,
+) -> Path:
     with open(path, "wb") as fh:
         w = Writer(
             fh,
@@ -98,6 +105,7 @@ def write_log(path: Path, log: Log, compression: str = "zstd", summary: bool = T
             use_summary_offsets=summary,
             repeat_channels=summary,
             repeat_schemas=summary,
+            use_chunking=chunked,
         )
         w.start()
 

@@ -52,6 +52,15 @@ def test_scene_round_trips_through_mcap(tmp_path: Path, compression: str, summar
     assert report["messages"]["deletions_ignored"] == want.num_frames
 
 
+@pytest.mark.parametrize("summary", [True, False])
+def test_unchunked_files(tmp_path: Path, summary: bool) -> None:
+    log = Log(snapshots=moving_cars(10), lane_map=straight_lanes())
+    path = write_log(tmp_path / "flat.mcap", log, summary=summary, chunked=False)
+    assert not probe_log(path).has_index
+    loaded = McapSource.from_inputs([path]).load("flat")
+    assert loaded.scene.tracks.num_frames == 10 and int(loaded.scene.tracks.valid.sum()) == 20
+
+
 def test_time_window_keeps_only_its_snapshots(tmp_path: Path) -> None:
     path = write_log(tmp_path / "w.mcap", Log(snapshots=moving_cars(20), lane_map=straight_lanes()))
     lo, hi = T0_NS + 2_000_000_000, T0_NS + 4_000_000_000
