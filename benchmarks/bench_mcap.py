@@ -8,7 +8,7 @@ Reports, each measurement in a fresh single-threaded process:
   built directly (no file format) and, when ``goalnet_data.sources.nuscenes`` and the synthetic writers are
   importable, next to the nuScenes build of a synthetic world and the MCAP build of the same world;
 - **memory**: max RSS of loading one window (``McapConfig.max_scene_s``) of a log of ``--hour-s`` seconds at
-  10 Hz, and of reading the whole log's snapshots at once, against the file size.
+  10 Hz, of reading the whole log's snapshots at once, and (``--hour-build``) of building the whole log.
 
 Usage::
 
@@ -127,6 +127,20 @@ print(json.dumps({{"entities": c.snapshots.num_entities}}))
     return a, rss_a, b, rss_b
 
 
+def hour_build(path: Path, out: Path) -> tuple[dict[str, object], int]:
+    code = f"""
+import json, time
+from goalnet_data.pipeline.build import build_dataset
+from goalnet_data.pipeline.config import PipelineConfig
+from goalnet_data.sources.mcap.build_source import McapSource
+src = McapSource.from_inputs([{str(path)!r}])
+t = time.perf_counter(); r = build_dataset(src, {str(out)!r}, PipelineConfig(), workers=1); s = time.perf_counter() - t
+print(json.dumps({{"windows": len(src.scene_keys()), "rows": r.rows, "seconds": round(s, 1),
+                  "samples_per_s": round(r.rows / s, 1)}}))
+"""
+    return run_measured(code)
+
+
 def baseline_rss() -> int:
     _, rss = run_measured(
         "import json, goalnet_data.sources.mcap.build_source, goalnet_data.pipeline.build; print('{}')"
@@ -173,6 +187,8 @@ def main() -> None:
     p.add_argument("--hour-s", type=float, default=3600.0, help="length of the long log for the memory figure")
     p.add_argument("--hour-agents", type=int, default=50)
     p.add_argument("--world-scenes", type=int, default=8)
+    p.add_argument("--hour-build", action="store_true", help="also build the whole long log (minutes)")
+    p.add_argument("--skip-world", action="store_true", help="skip the synthetic-world comparison")
     p.add_argument("--json", help="write results here")
     a = p.parse_args()
     result: dict[str, object] = {}
@@ -189,7 +205,8 @@ def main() -> None:
         result["end_to_end_mcap_1_worker"], rss = build(logs, tmp / "out-mcap", direct=False)
         result["end_to_end_mcap_1_worker"]["max_rss_mb"] = rss  # type: ignore[index]
         result["same_scenes_direct_1_worker"], _ = build(logs, tmp / "out-direct", direct=True)
-        result["world_nuscenes_vs_mcap_1_worker"] = world_comparison(tmp, a.world_scenes)
+        if not a.skip_world:
+            result["world_nuscenes_vs_mcap_1_worker"] = world_comparison(tmp, a.world_scenes)
         hour = tmp / "hour.mcap"
         t = time.perf_counter()
         info = write_log(hour, a.hour_agents, a.hour_s, 10.0)
@@ -198,6 +215,9 @@ def main() -> None:
         one, rss_one, whole, rss_whole = window_memory(hour)
         result["long_log_one_window"] = {**one, "max_rss_mb": rss_one}
         result["long_log_all_snapshots_at_once"] = {**whole, "max_rss_mb": rss_whole}
+        if a.hour_build:
+            result["long_log_full_build_1_worker"], rss = hour_build(hour, tmp / "out-hour")
+            result["long_log_full_build_1_worker"]["max_rss_mb"] = rss  # type: ignore[index]
         result["python_baseline_rss_mb"] = baseline_rss()
     print(json.dumps(result, indent=2))
     if a.json:

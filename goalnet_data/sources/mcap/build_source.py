@@ -50,7 +50,8 @@ class McapConfig:
         split: split name written into the rows.
         include_parked: build rows for parked vehicles too.
         tracks: :class:`~goalnet_data.sources.mcap.tracks.TrackConfig`.
-        max_scene_s: logs longer than this are cut into windows of this length.
+        max_scene_s: logs longer than this are cut into windows of this length (a scene's rows are built and
+            held in memory together: 30 s keeps a dense log's scene near a nuScenes scene's size).
         context_before_s: snapshots read before a window's core (history and velocity of its first samples).
         context_after_s: snapshots read after it (future of its last samples).
     """
@@ -60,7 +61,7 @@ class McapConfig:
     split: str = "train"
     include_parked: bool = False
     tracks: TrackConfig = dataclasses.field(default_factory=TrackConfig)
-    max_scene_s: float = 300.0
+    max_scene_s: float = 30.0
     context_before_s: float = 4.0
     context_after_s: float = 8.0
 
