@@ -190,3 +190,38 @@ def test_cli_train_eval_submission_and_render(
     assert e["probabilities"] == sorted(e["probabilities"], reverse=True)
     assert len(list((tmp_path / "png").glob("*.png"))) == 2
     assert eval_main(["--checkpoint", str(tmp_path / "nope"), "--shards", str(toy_shards), "--quiet"]) == 1
+
+
+def test_submission_is_in_the_global_frame_with_at_most_25_modes(toy_shards: Path, tmp_path: Path) -> None:
+    from goalnet_data.shards.dataset import open_dataset
+    from goalnet_model.batch import Batch
+    from goalnet_model.evaluate import write_nuscenes_submission
+    from goalnet_model.predictor import LossOutput, Prediction, Predictor
+
+    class Oracle(Predictor):  # 30 modes: the truth (most probable) and 29 shifted copies
+        def predict(self, batch: Batch) -> Prediction:
+            shifts = torch.arange(30, dtype=torch.float32)[None, :, None, None]
+            traj = batch.future_xy[:, None] + shifts
+            probs = torch.softmax(-shifts[..., 0, 0].expand(len(batch), -1), -1)
+            return Prediction(traj, probs, torch.ones_like(probs, dtype=torch.bool))
+
+        def loss(self, batch: Batch) -> LossOutput:
+            raise NotImplementedError
+
+    path = tmp_path / "sub.json"
+    n = write_nuscenes_submission(
+        Oracle(), ShardStream(str(toy_shards), 64, Selection.TRAIN), torch.device("cpu"), path
+    )
+    entries = json.loads(path.read_text())
+    assert n == len(entries) > 0
+    table = open_dataset(str(toy_shards)).read_all().to_pylist()
+    rows = {(r["actor_id"], r["sample_id"]): r for r in table}
+    for e in entries[:50]:
+        row = rows[(e["instance"], e["sample"])]
+        x, y, yaw = row["world_from_actor"]
+        fut = np.array(row["future_xy"])
+        world = np.stack([x + np.cos(yaw) * fut[:, 0] - np.sin(yaw) * fut[:, 1],
+                          y + np.sin(yaw) * fut[:, 0] + np.cos(yaw) * fut[:, 1]], -1)  # fmt: skip
+        assert len(e["prediction"]) == 25
+        np.testing.assert_allclose(np.array(e["prediction"][0]), world, atol=1e-3)
+        assert e["probabilities"] == sorted(e["probabilities"], reverse=True)
