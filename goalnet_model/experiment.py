@@ -146,8 +146,11 @@ def run_models(exp: Experiment, data: dict[str, Path], work: Path) -> dict[str, 
         run = work / "runs" / name.replace(" ", "_").replace("+", "plus")
         cfg = dataclasses.replace(exp.train, model=model_cfg)
         t0 = time.perf_counter()
-        meta_path = run / "checkpoint.json"
-        done = meta_path.exists() and load_checkpoint(run)[0].epoch >= cfg.epochs
+        done = False
+        if (run / "checkpoint.json").exists():  # reuse a finished run of exactly this config
+            old = load_checkpoint(run)[0]
+            built = dataclasses.replace(old.config.model, num_anchors=cfg.model.num_anchors)  # CoverNet's set size
+            done = old.epoch >= cfg.epochs and dataclasses.replace(old.config, model=built) == cfg
         if not done:
             metrics = train(str(data["city1-train"]), run, cfg, device_name="cpu", overwrite=True, progress=False)
             log.info("%s trained in %.0f s: %s", name, time.perf_counter() - t0, metrics.get("train_samples_per_s"))
