@@ -71,7 +71,11 @@ COLUMNS: tuple[Column, ...] = (
     Column("timestamp_us", I64, "time of the sample, microseconds"),
     Column("map_name", pa.string(), "map the scene is on"),
     Column("split", pa.string(), "split the row was built for (e.g. train, val, mini_train)"),
-    Column("frame_index", pa.int32(), "index of the sample within its scene's keyframes"),
+    Column(
+        "frame_index",
+        pa.int32(),
+        "index of the sample's frame in its scene (nuScenes: keyframe; MCAP: picked frame of the log window)",
+    ),
     # actor state
     Column("world_from_actor", tensor(F64, (3,)), "actor pose in the world frame [x_m, y_m, yaw_rad]"),
     Column("category", pa.int8(), "goalnet_data.scene.AgentCategory value"),
