@@ -66,7 +66,8 @@ def train_parser() -> argparse.ArgumentParser:
     p.add_argument("--temporal-modes", type=int, default=1, choices=[1, 2], help="GoalNet M (1T or 2T)")
     p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--lr", type=float, default=2e-3, help="AdamW learning rate (cosine decay unless --constant-lr)")
+    p.add_argument("--constant-lr", action="store_true", help="no cosine decay of the learning rate")
     p.add_argument("--hidden", type=int, default=64, help="MLP / RNN width")
     p.add_argument("--max-steps", type=int, default=0, help="stop after this many steps (0: no limit)")
     p.add_argument("--val-shards", default=None, help="validation dataset (default: hold out scenes of --shards)")
@@ -94,6 +95,7 @@ def _train(args: argparse.Namespace) -> int:
         epochs=args.epochs,
         batch_size=args.batch_size,
         lr=args.lr,
+        cosine_decay=not args.constant_lr,
         seed=args.seed,
         max_steps=args.max_steps,
         val_every=args.val_every,

@@ -134,6 +134,9 @@ class TrainConfig:
         epochs: passes over the training rows.
         batch_size: actors per step.
         lr: AdamW learning rate (not in the paper).
+        cosine_decay: decay the learning rate along a cosine from ``lr`` to ``lr * min_lr_ratio`` over the run
+            (``max_steps`` or ``epochs`` x the estimated steps per epoch); False keeps it constant.
+        min_lr_ratio: final learning rate over ``lr``.
         weight_decay: AdamW weight decay.
         grad_clip: gradient norm clip (0 disables).
         seed: seeds torch, numpy and the shuffle.
@@ -150,6 +153,8 @@ class TrainConfig:
     epochs: int = 10
     batch_size: int = 64
     lr: float = 2e-3
+    cosine_decay: bool = True
+    min_lr_ratio: float = 0.05
     weight_decay: float = 1e-4
     grad_clip: float = 5.0
     seed: int = 0

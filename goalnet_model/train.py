@@ -228,6 +228,14 @@ def train(
     steps_per_epoch = max(
         1, math.ceil(rows_per_epoch * (1.0 - len(held) / max(1, _scene_count(dataset))) / cfg.batch_size)
     )
+    total_steps = cfg.max_steps or cfg.epochs * steps_per_epoch
+
+    def learning_rate(at_step: int) -> float:
+        if not cfg.cosine_decay:
+            return cfg.lr
+        progress = min(at_step / max(total_steps, 1), 1.0)
+        return cfg.lr * (cfg.min_lr_ratio + (1.0 - cfg.min_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
     loader = make_loader(train_stream, cfg.num_workers)
     stop = False
     recent: list[float] = []
@@ -236,6 +244,8 @@ def train(
         bar = ProgressBar(steps_per_epoch, enabled=progress and rank == 0, label=f"epoch {epoch + 1}/{cfg.epochs} ")
         model.train()
         for batch in loader:
+            for group in optimizer.param_groups:  # a function of the step, so resuming needs no scheduler state
+                group["lr"] = learning_rate(step)
             loss = step_module(batch.to(device))
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -247,7 +257,8 @@ def train(
             bar.update(len(batch), f"loss {np.mean(recent[-20:]):.3f}")
             if (step % 20 == 0 or step == 1) and rank == 0:
                 parts = loss_step.parts
-                _append_log(run_dir, {"step": step, "epoch": epoch, "loss": float(np.mean(recent[-20:])), **parts})
+                record = {"step": step, "epoch": epoch, "loss": float(np.mean(recent[-20:])), "lr": learning_rate(step)}
+                _append_log(run_dir, {**record, **parts})
             if cfg.val_every and step % cfg.val_every == 0:
                 metrics = {"val": validate().get("all", {}), "train_loss": float(np.mean(recent[-20:]))}
             if cfg.max_steps and step >= cfg.max_steps:

@@ -29,6 +29,8 @@ def test_goalnet_learns_and_beats_constant_velocity(toy_shards: Path, tmp_path: 
     cfg = TrainConfig(model=ModelConfig(hidden=32), epochs=8, batch_size=32, lr=3e-3, val_fraction=0.2)
     metrics = train(str(toy_shards), tmp_path / "goalnet", cfg, device_name="cpu", progress=False)
     curve = losses(tmp_path / "goalnet")
+    lrs = [r["lr"] for r in map(json.loads, (tmp_path / "goalnet" / "log.jsonl").read_text().splitlines()) if "lr" in r]
+    assert lrs[0] == pytest.approx(3e-3, rel=0.01) and lrs[-1] < 0.1 * lrs[0] and lrs == sorted(lrs, reverse=True)
     assert len(curve) >= 10 and np.mean(curve[-3:]) < 0.75 * curve[0]  # curve[0]: the first step
     cv = train(
         str(toy_shards),
