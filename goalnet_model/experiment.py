@@ -21,11 +21,11 @@ import platform
 import subprocess
 import sys
 import time
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import tomllib
 import torch
 
 from goalnet_data.shards.dataset import open_dataset

@@ -11,10 +11,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import tomllib
 from pathlib import Path
 from typing import Any
-
-import tomllib
 
 from goalnet_data.config import FeatureConfig, GoalConfig, KinematicsConfig, LabelConfig, RasterConfig, TimingConfig
 from goalnet_data.errors import GoalnetError
