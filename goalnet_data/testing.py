@@ -13,9 +13,11 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
+from goalnet_data.errors import SourceFormatError
 from goalnet_data.map.builders import connector, straight
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph, LaneSpec
+from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.scene import Scene
 from goalnet_data.scene.tracks import AgentTracks
@@ -247,11 +249,8 @@ class ToySource:
         """toy-0 .. toy-(n-1)."""
         return [f"toy-{i}" for i in range(self.num_scenes)]
 
-    def load(self, key: str):  # type: ignore[no-untyped-def]  # SourceScene; imported lazily (no cycle)
+    def load(self, key: str) -> SourceScene:
         """Build the scene for ``key``."""
-        from goalnet_data.errors import SourceFormatError
-        from goalnet_data.pipeline.source import SourceScene, default_targets
-
         i = int(key.split("-")[1])
         if i in self.broken:
             raise SourceFormatError(f"<toy>/{key}", key, "tracks", "deliberately broken test scene")
