@@ -19,7 +19,7 @@ from goalnet_data.kinematics import AgentStates, estimate_states
 from goalnet_data.labels import PathLabels, auto_label
 from goalnet_data.raster import Neighbors, SceneControls, path_rasters
 from goalnet_data.rollout import kinematic_rollout
-from goalnet_data.samples import sample_tracks
+from goalnet_data.samples import future_window, history_window
 from goalnet_data.scene.scene import Scene
 
 Array = NDArray[np.float64]
@@ -175,15 +175,8 @@ def compute_features(
         states = _subset(empty, row_agent) if empty is not None else _empty_states()
         neighbors = closest_neighbors(states, row_agent, cfg.raster.num_neighbors)
     ts = tracks.timestamps_us[row_frame] if len(row_frame) else np.zeros(0, np.int64)
-    t0 = ts.astype(np.float64)[:, None]
-    tol, gap = timing.match_tolerance_s * 1e6, timing.max_gap_s * 1e6
-    h = timing.history_steps
-    hist_xy, hist_ok = sample_tracks(
-        tracks, row_agent, t0 - 1e6 * timing.history_step_s * np.arange(h, -1, -1)[None, :], tol, gap
-    )
-    fut_xy, fut_ok = sample_tracks(
-        tracks, row_agent, t0 + 1e6 * timing.future_step_s * np.arange(1, timing.future_steps + 1)[None, :], tol, gap
-    )
+    hist_xy, hist_ok = history_window(tracks, row_agent, row_frame, timing)
+    fut_xy, fut_ok = future_window(tracks, row_agent, row_frame, timing)
     rollout = kinematic_rollout(
         states.xy, states.velocity, states.acceleration, timing.rollout_steps, timing.future_step_s
     )

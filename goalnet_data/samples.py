@@ -70,19 +70,32 @@ def sample_tracks(
 
 
 def future_window(
-    tracks: AgentTracks, agents: ArrayLike, frame: int, timing: TimingConfig
+    tracks: AgentTracks, agents: ArrayLike, frames: ArrayLike, timing: TimingConfig
 ) -> tuple[Array, NDArray[np.bool_]]:
-    """Ground-truth future: (A, F, 2) world positions at t + k * future_step_s, k = 1..F, and validity."""
-    t0 = float(tracks.timestamps_us[frame])
-    times = t0 + 1e6 * timing.future_step_s * np.arange(1, timing.future_steps + 1)
+    """Ground-truth future: (A, F, 2) world positions at t + k * future_step_s, k = 1..F, and validity.
+
+    ``frames`` is one frame for all agents or (A,) a frame per agent.
+    """
+    t0 = _row_times(tracks, agents, frames)
+    times = t0 + 1e6 * timing.future_step_s * np.arange(1, timing.future_steps + 1)[None, :]
     return sample_tracks(tracks, agents, times, timing.match_tolerance_s * 1e6, timing.max_gap_s * 1e6)
 
 
 def history_window(
-    tracks: AgentTracks, agents: ArrayLike, frame: int, timing: TimingConfig
+    tracks: AgentTracks, agents: ArrayLike, frames: ArrayLike, timing: TimingConfig
 ) -> tuple[Array, NDArray[np.bool_]]:
-    """Past and current positions, oldest first: (A, H + 1, 2) at t - H*step .. t, and validity."""
-    t0 = float(tracks.timestamps_us[frame])
-    h = timing.history_steps
-    times = t0 - 1e6 * timing.history_step_s * np.arange(h, -1, -1)
+    """Past and current positions, oldest first: (A, H + 1, 2) at t - H*step .. t, and validity.
+
+    ``frames`` is one frame for all agents or (A,) a frame per agent.
+    """
+    t0 = _row_times(tracks, agents, frames)
+    times = t0 - 1e6 * timing.history_step_s * np.arange(timing.history_steps, -1, -1)[None, :]
     return sample_tracks(tracks, agents, times, timing.match_tolerance_s * 1e6, timing.max_gap_s * 1e6)
+
+
+def _row_times(tracks: AgentTracks, agents: ArrayLike, frames: ArrayLike) -> Array:
+    """(A, 1) float64 time of each agent's frame."""
+    n = len(np.asarray(agents).reshape(-1))
+    fr = np.broadcast_to(np.asarray(frames, dtype=np.int64).reshape(-1), (n,))
+    out: Array = tracks.timestamps_us[fr].astype(np.float64)[:, None]
+    return out
