@@ -18,6 +18,7 @@ from typing import Any
 
 import torch
 
+from goalnet_data.cli import Parser, check_out_dir, check_out_file
 from goalnet_data.errors import GoalnetError
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_model import __version__
@@ -27,6 +28,7 @@ from goalnet_model.evaluate import evaluate, render_predictions, write_nuscenes_
 from goalnet_model.loader import Selection, ShardStream, resolve_device
 from goalnet_model.metrics import EXTRA_COLUMNS, TABLE_COLUMNS, markdown_table
 from goalnet_model.models import build_model
+from goalnet_model.progress import ProgressStream
 from goalnet_model.train import RunExistsError, train
 
 log = logging.getLogger(__name__)
@@ -59,13 +61,13 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 def train_parser() -> argparse.ArgumentParser:
     """The ``goalnet-train`` argument parser."""
-    p = argparse.ArgumentParser(prog="goalnet-train", description="Train GoalNet or a baseline from dataset shards.")
+    p = Parser(prog="goalnet-train", description="Train GoalNet or a baseline from dataset shards.")
     p.add_argument("--shards", required=True, help="training dataset directory or URI")
     p.add_argument("--out", required=True, type=Path, help="run directory (checkpoints, log.jsonl)")
-    p.add_argument("--model", default="goalnet", choices=[k.value for k in ModelKind])
+    p.add_argument("--model", default="goalnet", choices=[k.value for k in ModelKind], help="model family")
     p.add_argument("--temporal-modes", type=int, default=1, choices=[1, 2], help="GoalNet M (1T or 2T)")
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--epochs", type=int, default=10, help="passes over the training rows")
+    p.add_argument("--batch-size", type=int, default=64, help="rows per step")
     p.add_argument("--lr", type=float, default=2e-3, help="AdamW learning rate (cosine decay unless --constant-lr)")
     p.add_argument("--constant-lr", action="store_true", help="no cosine decay of the learning rate")
     p.add_argument("--hidden", type=int, default=64, help="MLP / RNN width")
@@ -74,7 +76,7 @@ def train_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-fraction", type=float, default=0.1, help="share of scenes held out without --val-shards")
     p.add_argument("--val-every", type=int, default=0, help="also validate every N steps (0: each epoch)")
     p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of initialisation and shuffling")
     p.add_argument("--covernet-epsilon", type=float, default=2.0, help="CoverNet coverage tolerance, m")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -84,6 +86,7 @@ def train_parser() -> argparse.ArgumentParser:
 
 
 def _train(args: argparse.Namespace) -> int:
+    check_out_dir(args.out)
     model = ModelConfig(
         kind=ModelKind(args.model),
         temporal_modes=args.temporal_modes,
@@ -132,19 +135,24 @@ def train_main(argv: Sequence[str] | None = None) -> int:
 
 def eval_parser() -> argparse.ArgumentParser:
     """The ``goalnet-eval`` argument parser."""
-    p = argparse.ArgumentParser(prog="goalnet-eval", description="Evaluate a checkpoint on dataset shards.")
+    p = Parser(prog="goalnet-eval", description="Evaluate a checkpoint on dataset shards.")
     p.add_argument("--checkpoint", required=True, type=Path, help="run directory (or its checkpoint.json)")
     p.add_argument("--shards", required=True, help="evaluation dataset directory or URI")
     p.add_argument("--out", type=Path, default=None, help="write the metrics JSON here")
-    p.add_argument("--batch-size", type=int, default=128)
+    p.add_argument("--batch-size", type=int, default=128, help="rows per forward pass")
     p.add_argument("--nuscenes-submission", type=Path, default=None, help="write nuScenes challenge predictions")
     p.add_argument("--render", type=Path, default=None, help="draw predictions for the first rows into this folder")
-    p.add_argument("--render-count", type=int, default=8)
+    p.add_argument("--render-count", type=int, default=8, help="samples drawn with --render")
     _common(p)
     return p
 
 
 def _eval(args: argparse.Namespace) -> int:
+    for option, value in (("--out", args.out), ("--nuscenes-submission", args.nuscenes_submission)):
+        if value is not None:
+            check_out_file(value, option)
+    if args.render is not None:
+        check_out_dir(args.render, "--render")
     device = resolve_device(args.device)
     meta, state = load_checkpoint(args.checkpoint, map_location="cpu")
     model = build_model(meta.config.model)
@@ -158,8 +166,9 @@ def _eval(args: argparse.Namespace) -> int:
             "%s: pipeline hash %s differs from the training data's %s", args.shards, pipeline_hash, meta.pipeline_hash
         )
     bev = meta.config.model.bev if meta.config.model.kind.uses_bev else None
-    stream = ShardStream(args.shards, args.batch_size, Selection.EVAL, bev=bev)
+    stream = ProgressStream(args.shards, args.batch_size, Selection.EVAL, bev=bev, progress=not args.quiet)
     summary = evaluate(model, stream, device)
+    stream.progress = False  # later passes (render, export) are short
     name = meta.config.model.display_name
     result = {
         "model": name,

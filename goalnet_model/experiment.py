@@ -13,7 +13,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import logging
@@ -28,6 +27,7 @@ from typing import Any
 
 import torch
 
+from goalnet_data.cli import Parser
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_model import __version__
 from goalnet_model.checkpoint import load_checkpoint
@@ -117,7 +117,7 @@ def prepare_data(exp: Experiment, work: Path) -> dict[str, Path]:
                     "--out",
                     str(ds),
                 ]
-                args += ["--pipeline", str(d.get("pipeline", "goalnet-paper")), "--no-progress", "--overwrite"]
+                args += ["--pipeline", str(d.get("pipeline", "goalnet-paper")), "--quiet", "--overwrite"]
                 _cli(*args, *(["--split", split] if split else []))
             out[f"{city}-{role}"] = ds
     return out
@@ -265,7 +265,7 @@ def write_report(
 def main(argv: Sequence[str] | None = None) -> int:
     """Run an experiment file end to end."""
     args_list = list(sys.argv[1:] if argv is None else argv)
-    p = argparse.ArgumentParser(prog="python -m goalnet_model.experiment", description=__doc__.split("\n")[0])
+    p = Parser(prog="python -m goalnet_model.experiment", description=__doc__)
     p.add_argument("config", type=Path, help="pipelines/experiment_*.toml")
     p.add_argument("--work", type=Path, required=True, help="where datasets and runs go (reused when present)")
     p.add_argument("--results", type=Path, default=Path("results"), help="where the Markdown tables go")

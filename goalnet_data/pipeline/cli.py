@@ -9,6 +9,7 @@ import logging
 import sys
 from typing import Any
 
+from goalnet_data.cli import check_out_dir, check_out_file
 from goalnet_data.errors import GoalnetError
 
 log = logging.getLogger(__name__)
@@ -35,7 +36,8 @@ def register(sub: Any) -> None:
     p.add_argument("--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file")
     p.add_argument("--overwrite", action="store_true", help="replace a dataset built with another config")
     p.add_argument("--strict", action="store_true", help="a broken scene stops the build")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress")
+    p.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)  # old name of --quiet
     p.set_defaults(func=_build)
 
     p = sub.add_parser("inspect", help="summarize a dataset: manifest, statistics, a few rows")
@@ -52,7 +54,7 @@ def register(sub: Any) -> None:
     p.add_argument("dataset", help="dataset directory or URI")
     p.add_argument("--sample", required=True, help="sample id (nuScenes sample token)")
     p.add_argument("--actor", default=None, help="only this actor id")
-    p.add_argument("--out", required=True, help="PNG file")
+    p.add_argument("--out", required=True, help="image file: .png or .jpg (format by extension)")
     p.set_defaults(func=_render)
 
 
@@ -72,6 +74,7 @@ def _build(args: argparse.Namespace) -> int:
             return _fail(f"--source {args.source} is not available in this version of goalnet")
         raise
     try:
+        check_out_dir(args.out)
         source = module.source_from_args(args)
         pipeline = load_pipeline(args.pipeline)
         workers = args.workers if args.workers is not None else default_workers()
@@ -84,7 +87,7 @@ def _build(args: argparse.Namespace) -> int:
             workers=workers,
             overwrite=args.overwrite,
             strict=args.strict,
-            progress=not args.no_progress and sys.stderr.isatty(),
+            progress=not args.quiet,
         )
     except (GoalnetError, ValueError) as exc:
         return _fail(str(exc))
@@ -160,7 +163,7 @@ def _inspect(args: argparse.Namespace) -> int:
     if rows:
         print("  first rows:")
         for r in rows:
-            print("    " + "  ".join(f"{k}={str(r[k])[:16]}" for k in _SHOW))
+            print("    " + "  ".join(f"{k}={r[k]}" for k in _SHOW))
     return 0
 
 
@@ -181,25 +184,30 @@ def _validate(args: argparse.Namespace) -> int:
 def _render(args: argparse.Namespace) -> int:
     import pyarrow.compute as pc
 
-    from goalnet_data.render import render_rows
+    from goalnet_data.render import IMAGE_SUFFIXES, map_contexts, render_rows
     from goalnet_data.shards.dataset import open_dataset
 
     try:
+        check_out_file(args.out, suffixes=IMAGE_SUFFIXES)
         ds = open_dataset(args.dataset)
         rows: list[dict[str, Any]] = []
+        contexts: list[Any] | None = []
         for i in range(len(ds.shards)):
             t = ds.read_shard(i)
             mask = pc.equal(t.column("sample_id"), args.sample)
             if args.actor:
                 mask = pc.and_(mask, pc.equal(t.column("actor_id"), args.actor))
-            rows.extend(t.filter(mask).to_pylist())
+            picked = t.filter(mask)
+            rows.extend(picked.to_pylist())
+            found = map_contexts(picked)
+            contexts = None if found is None or contexts is None else [*contexts, *found]
         if not rows:
             return _fail(
                 f"{args.dataset}: no row with sample_id {args.sample!r}"
                 + (f" and actor {args.actor!r}" if args.actor else "")
             )
-        render_rows(rows, args.out)
-    except GoalnetError as exc:
+        render_rows(rows, args.out, contexts=contexts)
+    except (GoalnetError, ValueError) as exc:
         return _fail(str(exc))
     print(f"wrote {args.out} ({len(rows)} actor(s) of sample {args.sample})")
     return 0

@@ -1,7 +1,7 @@
 """``goalnet-data synth``: generate a synthetic world and write it in a real on-disk format.
 
     goalnet-data synth --format nuscenes --out DIR [--scenes N] [--city grid|organic] [--seed S]
-                       [--version-name trainval] [--overwrite] [--stats-json FILE]
+                       [--version v1.0-trainval] [--overwrite] [--stats-json FILE] [--quiet]
     goalnet-data synth --format mcap --out DIR [--mcap-variant goalnet|nuscenes2mcap] ...
 
 ``--format mcap`` hands the same world to the MCAP writer (``goalnet_data.sources.mcap.writer.write_world_mcap``).
@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from goalnet_data.errors import GoalnetError
+from goalnet_data.pipeline.progress import progress_bar
 from goalnet_data.sources.synthetic.network import MAP_NAME_OF_STYLE, CityStyle
 from goalnet_data.sources.synthetic.world import WorldConfig
 
@@ -47,10 +48,23 @@ def register(subparsers: Any) -> None:
     p.add_argument("--scenes", default="10", help="number of 20 s scenes (default 10)")
     p.add_argument("--city", default="grid", help="city style: grid (default) or organic")
     p.add_argument("--seed", default="0", help="seed, an integer >= 0 (default 0)")
-    p.add_argument("--version-name", default="trainval", help="tables go to v1.0-<name> (default trainval)")
+    p.add_argument(
+        "--version",
+        dest="version_name",
+        default="trainval",
+        type=_version_name,
+        help="nuScenes version folder the tables go to, v1.0-<name> (as build --version; default v1.0-trainval)",
+    )
+    p.add_argument("--version-name", dest="version_name", type=_version_name, help=argparse.SUPPRESS)  # old name
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     p.add_argument("--stats-json", default=None, help="also write the statistics to this file")
+    p.add_argument("--quiet", action="store_true", help="no progress")
     p.set_defaults(func=run)
+
+
+def _version_name(text: str) -> str:
+    """``v1.0-trainval`` or ``trainval`` -> ``trainval`` (the writer adds the ``v1.0-`` prefix)."""
+    return text[len("v1.0-"):] if text.startswith("v1.0-") else text
 
 
 def _fail(message: str) -> int:
@@ -87,19 +101,23 @@ def run(args: argparse.Namespace) -> int:
 
     config = WorldConfig(style=styles[args.city], num_scenes=scenes, seed=seed)
     started = time.perf_counter()
-    step = max(scenes // 10, 1)
+    bar = progress_bar(scenes, "synth", "scenes", enabled=not args.quiet)
 
     def progress(done: int, total: int) -> None:
-        if done % step == 0 or done == total:
-            logger.info("scene %d/%d (%.1f s)", done, total, time.perf_counter() - started)
+        bar.update(done - bar.n)
 
     if args.format == "mcap":
-        return _run_mcap(args, config, progress, started)
+        try:
+            return _run_mcap(args, config, progress, started)
+        finally:
+            bar.close()
     try:
         stats = write_nuscenes(config, args.out, version=args.version_name, overwrite=args.overwrite,
                                progress=progress)
     except (GoalnetError, ValueError, OSError) as exc:
         return _fail(str(exc))
+    finally:
+        bar.close()
     seconds = time.perf_counter() - started
     if args.stats_json:
         Path(args.stats_json).write_text(json.dumps(stats, indent=1) + "\n")
