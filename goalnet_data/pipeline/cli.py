@@ -114,17 +114,34 @@ def _build(args: argparse.Namespace) -> int:
         print(f"  skipped     {len(result.skipped)} input(s):")
         for s in result.skipped[:10]:
             print(f"    {s['input']}: {s['reason']}")
+    _print_warnings(str(result.out_dir))
     return 0
+
+
+def _print_warnings(dataset: str) -> None:
+    """The diagnostics' warnings (goalnet_data.diagnostics), one paragraph each."""
+    from goalnet_data.diagnostics import dataset_findings
+    from goalnet_data.shards.dataset import open_dataset
+
+    try:
+        findings = dataset_findings(open_dataset(dataset))
+    except GoalnetError as exc:
+        print(f"  warning     diagnostics could not read {dataset}: {exc}")
+        return
+    for f in findings:
+        print(f"  warning     {f.text()}")
 
 
 _SHOW = ("scene_id", "sample_id", "actor_id", "category_name", "speed_mps", "num_goals", "has_full_future")
 
 
 def _inspect(args: argparse.Namespace) -> int:
+    from goalnet_data.diagnostics import dataset_findings
     from goalnet_data.shards.dataset import open_dataset
 
     try:
         ds = open_dataset(args.dataset)
+        findings = dataset_findings(ds)
         rows: list[dict[str, Any]] = []
         if ds.shards and args.rows > 0:
             table = ds.open_shard(0).get_batch(0).to_pydict()
@@ -147,6 +164,7 @@ def _inspect(args: argparse.Namespace) -> int:
         "statistics": {k: v for k, v in m.get("statistics", {}).items() if k != "counters"},
         "skipped": m.get("skipped", []),
         "rows_preview": rows,
+        "warnings": [f.to_dict() for f in findings],
     }
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True, default=str))
@@ -164,6 +182,8 @@ def _inspect(args: argparse.Namespace) -> int:
         print("  first rows:")
         for r in rows:
             print("    " + "  ".join(f"{k}={r[k]}" for k in _SHOW))
+    for f in findings:
+        print(f"  warning: {f.text()}")
     return 0
 
 

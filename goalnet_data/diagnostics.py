@@ -1,0 +1,336 @@
+"""Warnings on suspicious data, with their likely cause: computed from shard columns (and map context).
+
+Three checks, over vehicle rows (``AgentCategory.is_vehicle``), split into *moving* (speed >= MOVING_MPS) and
+*standing* (speed < STANDING_MPS) actors:
+
+- **zero goals among moving vehicles**: a moving vehicle without a goal path has no lane centerline within the
+  goal search radius r (App. A.2). Above ``zero_goal_moving_share`` of moving vehicles, the lane map misses
+  roads the tracks drive on.
+- **zero goals from standing vehicles**: a high zero-goal share overall that comes mostly from vehicles
+  standing still but not flagged ``is_parked``: parked cars at the kerb or in parking lots, off the centerlines.
+  The likely cause is a source without a parked attribute (nuScenes ``vehicle.parked``), so the build could not
+  drop them; they then enter ``Selection.TRAIN`` with a goal-free target.
+- **actors far from any lane / a map that does not cover the tracks**: with map context columns
+  (:mod:`goalnet_data.map_context`), the distance from each moving vehicle to its nearest local lane
+  centerline, and rows whose map window holds no lane at all. Without them, a scene where most moving vehicles
+  have zero goals is reported as a map that does not cover its tracks.
+
+:func:`diagnose_dataset` reads only the columns it needs; :func:`diagnose_tables` works on tables (tests).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+from numpy.typing import NDArray
+
+from goalnet_data.scene.categories import AgentCategory
+from goalnet_data.shards.dataset import ShardDataset
+
+MOVING_MPS = 1.0
+"""A vehicle at or above this speed is moving."""
+
+STANDING_MPS = 0.5
+"""A vehicle below this speed stands still."""
+
+_COLUMNS = ("scene_id", "category", "speed_mps", "num_goals", "is_parked")
+_VEHICLE_VALUES = np.array([c.value for c in AgentCategory if c.is_vehicle], dtype=np.int64)
+
+
+@dataclasses.dataclass(frozen=True)
+class Thresholds:
+    """When a check warns.
+
+    Attributes:
+        zero_goal_moving_share: share of moving vehicles with zero goals.
+        zero_goal_share: overall zero-goal share above which its causes are explained.
+        standing_cause_share: share of the zero-goal rows that are standing vehicles for that cause to be named.
+        far_from_lane_m: a moving vehicle farther than this from every local lane centerline is far.
+        far_from_lane_share: share of moving vehicles that are far.
+        scene_zero_share: a scene whose moving vehicles have zero goals above this share is listed.
+    """
+
+    zero_goal_moving_share: float = 0.10
+    zero_goal_share: float = 0.30
+    standing_cause_share: float = 0.50
+    far_from_lane_m: float = 5.0
+    far_from_lane_share: float = 0.05
+    scene_zero_share: float = 0.50
+
+
+@dataclasses.dataclass(frozen=True)
+class Finding:
+    """One warning: what was seen, the figures, and the likely cause."""
+
+    code: str
+    message: str
+    cause: str
+    count: int
+    share: float
+    scenes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        d = dataclasses.asdict(self)
+        d["scenes"] = list(self.scenes)
+        return d
+
+    def text(self) -> str:
+        """One paragraph: the message, then the likely cause."""
+        return f"{self.message}. Likely cause: {self.cause}"
+
+
+@dataclasses.dataclass
+class _SceneCounts:
+    vehicles: int = 0
+    moving: int = 0
+    moving_zero: int = 0
+    standing: int = 0
+    standing_zero: int = 0
+    zero: int = 0
+
+
+@dataclasses.dataclass
+class DiagnosticCounts:
+    """Additive counts over rows (per scene); :meth:`findings` turns them into warnings."""
+
+    rows: int = 0
+    parked_flagged: int = 0
+    scenes: dict[str, _SceneCounts] = dataclasses.field(default_factory=dict)
+    map_rows: int = 0
+    lane_distance_m: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+    """Per scene, each moving vehicle's distance to its nearest local lane centerline (inf: none in the window)."""
+
+    def add(self, table: pa.Table | pa.RecordBatch, contexts: list[Any] | None = None) -> None:
+        """Count a batch of rows (shard columns; ``contexts``: their map contexts, when there are any)."""
+        if table.num_rows == 0:
+            return
+        col = {c: np.asarray(table.column(c).to_numpy(zero_copy_only=False)) for c in _COLUMNS}
+        speed = np.nan_to_num(col["speed_mps"].astype(np.float64))
+        vehicle = np.isin(col["category"].astype(np.int64), _VEHICLE_VALUES)
+        zero = col["num_goals"].astype(np.int64) == 0
+        moving = vehicle & (speed >= MOVING_MPS)
+        standing = vehicle & (speed < STANDING_MPS)
+        self.rows += table.num_rows
+        self.parked_flagged += int(col["is_parked"].astype(bool).sum())
+        scene_ids = col["scene_id"].astype(str)
+        for scene in np.unique(scene_ids):
+            m = scene_ids == scene
+            c = self.scenes.setdefault(str(scene), _SceneCounts())
+            c.vehicles += int((m & vehicle).sum())
+            c.moving += int((m & moving).sum())
+            c.moving_zero += int((m & moving & zero).sum())
+            c.standing += int((m & standing).sum())
+            c.standing_zero += int((m & standing & zero).sum())
+            c.zero += int((m & zero).sum())
+        if contexts is None:
+            return
+        self.map_rows += table.num_rows
+        for i in np.flatnonzero(moving):
+            self.lane_distance_m.setdefault(str(scene_ids[i]), []).append(nearest_lane_m(contexts[i].lane_xy))
+
+    def findings(self, thresholds: Thresholds | None = None, search_radius_m: float = 2.0) -> list[Finding]:
+        """The warnings these counts call for (an empty list: nothing suspicious)."""
+        th = thresholds or DEFAULT_THRESHOLDS
+        out: list[Finding] = []
+        tot = _SceneCounts()
+        for c in self.scenes.values():
+            for f in dataclasses.fields(c):
+                setattr(tot, f.name, getattr(tot, f.name) + getattr(c, f.name))
+        if tot.moving and tot.moving_zero / tot.moving > th.zero_goal_moving_share:
+            bad = sorted(
+                (s for s, c in self.scenes.items() if c.moving and c.moving_zero / c.moving > th.scene_zero_share),
+                key=lambda s: -self.scenes[s].moving_zero,
+            )
+            out.append(
+                Finding(
+                    "zero_goals_moving",
+                    f"{_pct(tot.moving_zero, tot.moving)} of moving vehicles ({tot.moving_zero} of {tot.moving} rows, "
+                    f"speed >= {MOVING_MPS:g} m/s) have zero goals",
+                    f"no lane centerline within the goal search radius r = {search_radius_m:g} m of moving vehicles: "
+                    "the lane map misses roads they drive on (a map that does not cover the tracks, a wrong map or "
+                    "frame for the log, lanes filtered out by lane type)"
+                    + (f"; worst scenes: {', '.join(bad[:5])}" if bad else ""),
+                    tot.moving_zero,
+                    round(tot.moving_zero / tot.moving, 4),
+                    tuple(bad),
+                )
+            )
+        if self.rows and tot.zero / self.rows > th.zero_goal_share and tot.zero:
+            standing_part = tot.standing_zero / tot.zero
+            if standing_part > th.standing_cause_share:
+                crowded = sorted(
+                    (s for s, c in self.scenes.items() if c.vehicles and c.zero / c.vehicles > 0.8),
+                    key=lambda s: -self.scenes[s].zero,
+                )
+                out.append(
+                    Finding(
+                        "zero_goals_standing",
+                        f"{_pct(tot.zero, self.rows)} of rows have zero goals, and {_pct(tot.standing_zero, tot.zero)} "
+                        f"of those are vehicles standing still (speed < {STANDING_MPS:g} m/s) that are not flagged "
+                        f"parked ({self.parked_flagged} rows flagged is_parked); moving vehicles: "
+                        f"{_pct(tot.moving_zero, tot.moving)} zero goals",
+                        (
+                            "parked vehicles at the kerb or in parking lots, off the lane centerlines; no row is "
+                            "flagged parked, so the source gives no parked attribute (nuScenes vehicle.parked) and "
+                            "the build could not drop them"
+                            if self.parked_flagged == 0
+                            else "vehicles standing off the lanes (parking lots, driveways) that the source does not "
+                            "mark parked"
+                        )
+                        + "; they enter Selection.TRAIN with a goal-free target (evaluation drops them: < 1 m)"
+                        + (f"; scenes with > 80 % zero-goal rows: {', '.join(crowded[:5])}" if crowded else ""),
+                        tot.standing_zero,
+                        round(tot.zero / self.rows, 4),
+                        tuple(crowded),
+                    )
+                )
+        distances = {s: np.asarray(d) for s, d in self.lane_distance_m.items()}
+        moving_with_map = sum(len(d) for d in distances.values())
+        far_scenes = {s: int((d > th.far_from_lane_m).sum()) for s, d in distances.items()}
+        moving_far = sum(far_scenes.values())
+        moving_no_lane = sum(int(np.isinf(d).sum()) for d in distances.values())
+        if moving_with_map:
+            far_share = moving_far / moving_with_map
+            if far_share > th.far_from_lane_share:
+                scenes = tuple(sorted((s for s in far_scenes if far_scenes[s]), key=lambda s: -far_scenes[s]))
+                out.append(
+                    Finding(
+                        "far_from_lane",
+                        f"{_pct(moving_far, moving_with_map)} of moving vehicles are more than "
+                        f"{th.far_from_lane_m:g} m from every local lane centerline",
+                        "the lane map is offset from the tracks (another frame or map version) or lacks the roads "
+                        "they drive on" + (f"; worst scenes: {', '.join(scenes[:5])}" if scenes else ""),
+                        moving_far,
+                        round(far_share, 4),
+                        scenes,
+                    )
+                )
+            if moving_no_lane:
+                out.append(
+                    Finding(
+                        "map_not_covering",
+                        f"{_pct(moving_no_lane, moving_with_map)} of moving vehicles have no lane at all in "
+                        "their map window",
+                        "the map does not cover the tracks (a map cropped around part of the log, the wrong map)",
+                        moving_no_lane,
+                        round(moving_no_lane / moving_with_map, 4),
+                    )
+                )
+        elif tot.moving:
+            uncovered = sorted(
+                s for s, c in self.scenes.items() if c.moving >= 5 and c.moving_zero / c.moving > th.scene_zero_share
+            )
+            if uncovered:
+                n = sum(self.scenes[s].moving for s in uncovered)
+                out.append(
+                    Finding(
+                        "map_not_covering",
+                        f"in {len(uncovered)} scene(s) most moving vehicles have zero goals "
+                        f"({', '.join(uncovered[:5])})",
+                        "the map does not cover those scenes' tracks (no map context columns here to check the "
+                        "distance to the lanes directly)",
+                        n,
+                        round(n / tot.moving, 4),
+                        tuple(uncovered),
+                    )
+                )
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """Figures for reports: shares by cause and per scene."""
+        tot = _SceneCounts()
+        for c in self.scenes.values():
+            for f in dataclasses.fields(c):
+                setattr(tot, f.name, getattr(tot, f.name) + getattr(c, f.name))
+        other_zero = tot.zero - tot.moving_zero - tot.standing_zero
+        return {
+            "rows": self.rows,
+            "zero_goal_rows": tot.zero,
+            "zero_goal_by_cause": {
+                "standing vehicles (speed < 0.5 m/s)": tot.standing_zero,
+                "moving vehicles (speed >= 1 m/s)": tot.moving_zero,
+                "slow vehicles and others": other_zero,
+            },
+            "moving_vehicle_rows": tot.moving,
+            "standing_vehicle_rows": tot.standing,
+            "parked_flagged_rows": self.parked_flagged,
+            "per_scene": {s: dataclasses.asdict(c) for s, c in sorted(self.scenes.items())},
+        }
+
+
+DEFAULT_THRESHOLDS = Thresholds()
+
+
+def _pct(part: int, whole: int) -> str:
+    return f"{100 * part / whole:.1f} %" if whole else "n/a"
+
+
+def nearest_lane_m(lanes: Iterable[NDArray[np.float32]]) -> float:
+    """Distance from the actor-frame origin to the nearest lane centerline segment (inf: no lane)."""
+    best = math.inf
+    for lane in lanes:
+        p = np.asarray(lane, dtype=np.float64).reshape(-1, 2)
+        if len(p) == 1:
+            best = min(best, float(np.hypot(*p[0])))
+            continue
+        a, b = p[:-1], p[1:]
+        ab = b - a
+        t = np.clip(-(a * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
+        closest = a + t[:, None] * ab
+        if len(closest):
+            best = min(best, float(np.hypot(closest[:, 0], closest[:, 1]).min()))
+    return best
+
+
+def _contexts(table: pa.Table) -> list[Any] | None:
+    if not any(n.startswith("map_") for n in table.column_names):
+        return None
+    try:
+        module = importlib.import_module("goalnet_data.map_context")
+    except ImportError:
+        return None
+    from_table = module.map_context_from_table
+    return [from_table(table, i) for i in range(table.num_rows)]
+
+
+def diagnose_tables(tables: Iterable[pa.Table | pa.RecordBatch]) -> DiagnosticCounts:
+    """Counts over tables of shard rows (their map context used when present)."""
+    counts = DiagnosticCounts()
+    for t in tables:
+        table = t if isinstance(t, pa.Table) else pa.Table.from_batches([t])
+        counts.add(table, _contexts(table))
+    return counts
+
+
+def search_radius_of(dataset: ShardDataset) -> float:
+    """The goal search radius r the dataset was built with (the paper's 2 m when the manifest lacks it)."""
+    goals = dataset.manifest.raw.get("pipeline", {}).get("config", {}).get("features", {}).get("goals", {})
+    value = goals.get("search_radius_m", 2.0) if isinstance(goals, dict) else 2.0
+    return float(value) if isinstance(value, int | float) else 2.0
+
+
+def diagnose_dataset(dataset: ShardDataset) -> DiagnosticCounts:
+    """Counts over a whole dataset, reading only the columns the checks use (every shard through open_shard)."""
+    counts = DiagnosticCounts()
+    for index, info in enumerate(dataset.shards):
+        names = dataset.open_shard(index).schema.names
+        wanted = [n for n in names if n in _COLUMNS or n.startswith("map_")]
+        options = pa.ipc.IpcReadOptions(included_fields=[names.index(n) for n in wanted])
+        with dataset.filesystem.open_input_file(dataset.shard_path(info)) as fh:
+            reader = pa.ipc.open_file(fh, options=options)
+            for b in range(reader.num_record_batches):
+                table = pa.Table.from_batches([reader.get_batch(b)])
+                counts.add(table, _contexts(table))
+    return counts
+
+
+def dataset_findings(dataset: ShardDataset, thresholds: Thresholds | None = None) -> list[Finding]:
+    """The warnings for a dataset (reads the few columns the checks use)."""
+    return diagnose_dataset(dataset).findings(thresholds, search_radius_m=search_radius_of(dataset))

@@ -1,0 +1,116 @@
+"""goalnet_data.diagnostics: warnings with their cause, from hand-built rows (and map contexts)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from hand_rows import make_context
+
+from goalnet_data.diagnostics import DiagnosticCounts, Thresholds, diagnose_dataset, nearest_lane_m
+from goalnet_data.scene.categories import AgentCategory
+
+sys.path.insert(0, str(Path(__file__).parent / "sources" / "nuscenes"))
+import itertools
+
+from nuscenes_paths import REALDATA_MINI, has_realdata
+
+
+def _table(speeds: list[float], goals: list[int], scenes: list[str] | None = None, parked: bool = False,
+           category: AgentCategory = AgentCategory.CAR) -> pa.Table:
+    n = len(speeds)
+    return pa.table(
+        {
+            "scene_id": scenes or ["s0"] * n,
+            "category": pa.array([category.value] * n, pa.int8()),
+            "speed_mps": pa.array(speeds, pa.float32()),
+            "num_goals": pa.array(goals, pa.int32()),
+            "is_parked": [parked] * n,
+        }
+    )
+
+
+def _codes(counts: DiagnosticCounts) -> set[str]:
+    return {f.code for f in counts.findings()}
+
+
+def test_clean_data_has_no_warnings() -> None:
+    c = DiagnosticCounts()
+    c.add(_table([8.0] * 50 + [0.0] * 10, [2] * 50 + [1] * 5 + [0] * 5))
+    assert c.findings() == []
+
+
+def test_moving_vehicles_without_goals_point_at_the_map() -> None:
+    c = DiagnosticCounts()
+    c.add(_table([8.0] * 20, [2] * 20, ["good"] * 20))
+    c.add(_table([8.0] * 10, [0] * 9 + [1], ["offmap"] * 10))
+    (f,) = [f for f in c.findings() if f.code == "zero_goals_moving"]
+    assert f.count == 9 and f.share == pytest.approx(9 / 30, abs=1e-4)
+    assert "lane map misses roads" in f.cause and f.scenes == ("offmap",)
+    assert "map_not_covering" in _codes(c)  # no map context: the scene-level fallback names it too
+
+
+def test_standing_vehicles_explain_a_high_zero_goal_share() -> None:
+    c = DiagnosticCounts()
+    c.add(_table([0.0] * 60 + [8.0] * 40, [0] * 55 + [1] * 5 + [2] * 40, ["lot"] * 60 + ["road"] * 40))
+    (f,) = c.findings()
+    assert f.code == "zero_goals_standing" and f.share == 0.55
+    assert "no parked attribute" in f.cause and "lot" in f.scenes and "road" not in f.scenes
+    flagged = DiagnosticCounts()
+    flagged.add(_table([0.0] * 60 + [8.0] * 40, [0] * 55 + [1] * 5 + [2] * 40, parked=True))
+    assert "does not mark parked" in flagged.findings()[0].cause
+    summary = c.summary()
+    assert summary["zero_goal_by_cause"]["standing vehicles (speed < 0.5 m/s)"] == 55
+
+
+def test_non_vehicles_are_not_counted_as_vehicles() -> None:
+    c = DiagnosticCounts()
+    c.add(_table([8.0] * 10, [0] * 10, category=AgentCategory.PEDESTRIAN))
+    c.add(_table([8.0] * 10, [2] * 10))
+    assert "zero_goals_moving" not in _codes(c)
+
+
+def test_far_from_lane_and_uncovered_map_with_map_context() -> None:
+    near = make_context()
+    far = make_context()
+    far = type(far)(**{**far.__dict__, "lane_xy": tuple(lane + np.float32(30.0) for lane in far.lane_xy)})
+    empty = type(near)(**{**near.__dict__, "lane_xy": (), "lane_ids": ()})
+    c = DiagnosticCounts()
+    table = _table([8.0] * 20, [2] * 20)
+    c.add(table, [near] * 14 + [far] * 4 + [empty] * 2)
+    found = {f.code: f for f in c.findings()}
+    assert found["far_from_lane"].count == 6 and found["far_from_lane"].share == 0.3
+    assert found["map_not_covering"].count == 2
+    strict = c.findings(Thresholds(far_from_lane_share=0.5))
+    assert "far_from_lane" not in {f.code for f in strict}
+
+
+def test_nearest_lane_distance_matches_a_brute_force_oracle() -> None:
+    rng = np.random.default_rng(3)
+    lanes = [rng.normal(size=(int(rng.integers(2, 6)), 2)).astype(np.float32) * 10 for _ in range(5)]
+    dense = np.vstack([np.linspace(a, b, 20001) for lane in lanes for a, b in itertools.pairwise(lane)])
+    assert nearest_lane_m(lanes) == pytest.approx(np.hypot(dense[:, 0], dense[:, 1]).min(), abs=1e-3)
+    assert nearest_lane_m([]) == float("inf")
+
+
+@pytest.mark.realdata
+@pytest.mark.skipif(not has_realdata(), reason=f"nuScenes-mini not found at {REALDATA_MINI}")
+def test_real_nuscenes_mini_zero_goals_are_parked_cars(tmp_path: Path) -> None:
+    from goalnet_data.pipeline.build import build_dataset
+    from goalnet_data.pipeline.config import load_pipeline
+    from goalnet_data.shards.dataset import open_dataset
+    from goalnet_data.sources.nuscenes.build_source import NuScenesSource
+
+    build_dataset(NuScenesSource(REALDATA_MINI, "v1.0-mini", "mini_val"), tmp_path / "ds", load_pipeline(None),
+                  workers=1)
+    counts = diagnose_dataset(open_dataset(str(tmp_path / "ds")))
+    found = {f.code: f for f in counts.findings()}
+    f = found["zero_goals_standing"]
+    assert f.share > 0.8  # the issue's 86 % for mini_val
+    assert "no parked attribute" in f.cause
+    s = counts.summary()
+    assert s["parked_flagged_rows"] == 0
+    assert s["zero_goal_by_cause"]["standing vehicles (speed < 0.5 m/s)"] > 0.9 * s["zero_goal_rows"]
