@@ -191,4 +191,3 @@ def _memory_mapped(ds: ShardDataset) -> ShardDataset:
     if isinstance(ds.filesystem, pafs.LocalFileSystem):
         return dataclasses.replace(ds, filesystem=pafs.LocalFileSystem(use_mmap=True))
     return ds
-
