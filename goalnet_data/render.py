@@ -197,8 +197,9 @@ def _collect(
                 sc.legend[f"prediction (top {TOP_K_LABELLED}: probability)"] = PREDICTION_COLOR
                 if rank < TOP_K_LABELLED:
                     sc.labels.append((t[-1], f"{rank + 1}: {p:.2f}", PREDICTION_COLOR))
+    shared = "" if per_goal or len(rows) == 1 else " of each actor"
     goal_legend = {
-        ("goal " if len(names) == 1 else "goals ") + ", ".join(names) + ("" if per_goal else " of each actor"): color
+        ("goal " if len(names) == 1 else "goals ") + ", ".join(names) + shared: color
         for color, names in goal_names.items()
     }
     sc.legend = {**goal_legend, **sc.legend}

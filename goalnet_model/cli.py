@@ -24,7 +24,13 @@ from goalnet_data.shards.dataset import open_dataset
 from goalnet_model import __version__
 from goalnet_model.checkpoint import load_checkpoint
 from goalnet_model.config import ModelConfig, ModelKind, TrainConfig
-from goalnet_model.evaluate import evaluate, render_predictions, write_nuscenes_submission
+from goalnet_model.evaluate import (
+    evaluate,
+    predict_stream,
+    render_predictions,
+    top_modes,
+    write_nuscenes_submission,
+)
 from goalnet_model.loader import Selection, ShardStream, resolve_device
 from goalnet_model.metrics import EXTRA_COLUMNS, TABLE_COLUMNS, markdown_table
 from goalnet_model.models import build_model
@@ -143,6 +149,14 @@ def eval_parser() -> argparse.ArgumentParser:
     p.add_argument("--nuscenes-submission", type=Path, default=None, help="write nuScenes challenge predictions")
     p.add_argument("--render", type=Path, default=None, help="draw predictions for the first rows into this folder")
     p.add_argument("--render-count", type=int, default=8, help="samples drawn with --render")
+    p.add_argument(
+        "--export-mcap",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the evaluated rows and their predicted modes (with probabilities) as Foxglove MCAP",
+    )
+    p.add_argument("--export-modes", type=int, default=6, help="predicted modes per actor in --export-mcap")
     _common(p)
     return p
 
@@ -151,6 +165,10 @@ def _eval(args: argparse.Namespace) -> int:
     for option, value in (("--out", args.out), ("--nuscenes-submission", args.nuscenes_submission)):
         if value is not None:
             check_out_file(value, option)
+    if args.export_mcap is not None:
+        check_out_file(args.export_mcap, "--export-mcap", suffixes=(".mcap",))
+        if args.export_modes < 1:
+            raise ValueError(f"--export-modes must be >= 1, got {args.export_modes}")
     if args.render is not None:
         check_out_dir(args.render, "--render")
     device = resolve_device(args.device)
@@ -189,6 +207,12 @@ def _eval(args: argparse.Namespace) -> int:
     if args.render is not None:
         paths = render_predictions(model, stream, device, args.render, args.render_count)
         print(f"rendered {len(paths)} samples -> {args.render}")
+    if args.export_mcap is not None:
+        from goalnet_data.export.mcap import export_dataset_mcap
+
+        predictions = predicted_modes(model, stream, device, args.export_modes)
+        exported = export_dataset_mcap(dataset, args.export_mcap, predictions=predictions)
+        print(f"Foxglove MCAP: {exported.samples} samples, {len(predictions)} predictions -> {args.export_mcap}")
     for subset in ("all", "turning"):
         s = summary[subset]
         modes = f"{s['modes']:.2f} +- {s['modes_std']:.2f}" if "modes" in s else "---"
@@ -196,6 +220,18 @@ def _eval(args: argparse.Namespace) -> int:
         print(markdown_table([(name, s)], TABLE_COLUMNS))
         print(markdown_table([(name, s)], EXTRA_COLUMNS))
     return 0
+
+
+def predicted_modes(
+    model: Any, stream: ShardStream, device: torch.device, max_modes: int
+) -> dict[tuple[str, str], tuple[Any, Any]]:
+    """``(sample_id, actor_id) -> (trajectories (M, T, 2), probabilities (M,))``: the most probable valid modes."""
+    out: dict[tuple[str, str], tuple[Any, Any]] = {}
+    for batch, pred in predict_stream(model, stream, device):
+        traj, probs, valid = top_modes(pred, max_modes)
+        for i, key in enumerate(zip(batch.sample_id, batch.actor_id, strict=True)):
+            out[key] = (traj[i, valid[i]], probs[i, valid[i]])
+    return out
 
 
 def eval_main(argv: Sequence[str] | None = None) -> int:

@@ -1,8 +1,10 @@
-"""Hand-built shard rows and map contexts for the render, report and export tests (no build needed)."""
+"""Hand-built shard rows and map contexts for the render, report and export tests; reading MCAP files back."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -136,3 +138,21 @@ def make_predictions() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     left = np.stack([10 + 12 * np.sin(theta), 12 - 12 * np.cos(theta)], axis=-1)
     drift = straight + np.stack([np.zeros(12), t * 0.6], axis=-1)
     return np.stack([straight, left, slow, drift]), np.array([0.55, 0.25, 0.15, 0.05])
+
+
+def read_back(path: Path) -> dict[str, list[tuple[int, str, Any]]]:
+    """topic -> [(log_time, schema name, decoded message)] (protobuf decoded, json parsed)."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    decoder = DecoderFactory()
+    out: dict[str, list[tuple[int, str, Any]]] = {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            if channel.message_encoding == "protobuf":
+                decoded = decoder.decoder_for("protobuf", schema)(message.data)
+            else:
+                decoded = json.loads(message.data)
+            out.setdefault(channel.topic, []).append((message.log_time, schema.name, decoded))
+    return out
