@@ -11,7 +11,7 @@ import time
 from collections.abc import Iterator
 from typing import IO, Any
 
-from goalnet_data.pipeline.progress import progress_bar
+from goalnet_data.pipeline.progress import advance, progress_bar
 from goalnet_model.batch import Batch
 from goalnet_model.loader import Selection, ShardStream
 
@@ -47,7 +47,7 @@ class ProgressBar:
         self.text = text
         extra = f"{self.samples_per_s:,.0f} samples/s" + (f", {text}" if text else "")
         self._bar.set_postfix_str(extra, refresh=False)
-        self._bar.update(1)
+        advance(self._bar)
 
     @property
     def samples_per_s(self) -> float:
@@ -90,7 +90,7 @@ class ProgressStream(ShardStream):
         bar = progress_bar(self.expected_rows(), self.desc, "rows", enabled=self.progress)
         try:
             for batch in super().__iter__():
-                bar.update(len(batch))
+                advance(bar, len(batch))
                 yield batch
         finally:
             bar.close()

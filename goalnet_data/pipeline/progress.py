@@ -89,6 +89,13 @@ def progress_bar(
     )
 
 
+def advance(bar: Any, n: int = 1) -> None:
+    """``bar.update(n)``, raising an estimated total that was too low (tqdm would show ``?`` and 0 %)."""
+    if bar.total is not None and bar.n + n > bar.total:
+        bar.total = bar.n + n
+    bar.update(n)
+
+
 class Progress:
     """Scenes done / total of a build, with rows and rows/s, through :func:`progress_bar`.
 
@@ -113,7 +120,7 @@ class Progress:
         self.samples += samples
         elapsed = max(self._bar.format_dict.get("elapsed", 0.0), 1e-9)
         self._bar.set_postfix_str(f"{self.samples:,} samples, {self.samples / elapsed:,.0f} samples/s", refresh=False)
-        self._bar.update(1)
+        advance(self._bar)
 
     def close(self) -> None:
         """Final line."""

@@ -47,3 +47,14 @@ def test_progress_stream_counts_rows_against_the_manifest(
     assert quiet.expected_rows() == open_dataset(str(toy_shards)).manifest.rows
     sum(len(b) for b in quiet)
     assert capsys.readouterr().err == ""
+
+
+def test_an_estimate_that_was_too_low_grows(fast: None) -> None:
+    out = io.StringIO()
+    bar = ProgressBar(2, label="epoch 1/1 ", stream=out)
+    for _ in range(5):
+        time.sleep(0.02)
+        bar.update(1)
+    bar.close()
+    last = out.getvalue().splitlines()[-1]
+    assert last.startswith("epoch 1/1: 5/5 steps (100%)"), last
