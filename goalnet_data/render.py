@@ -299,9 +299,15 @@ def draw_rows(
                 cv2.polylines(area, [px(p)], False, _bgr(color), w, cv2.LINE_AA)
     for b, color in sc.boxes:  # the actors last, over the others
         cv2.fillPoly(area, [px(b)], _bgr(color), cv2.LINE_AA)
-    for at, text, color in sc.labels:
+    placed: list[tuple[int, int, int, int]] = []
+    for at, text, color in sc.labels:  # next to the end point, moved down until it overlaps no other label
         x, y = px(at[None])[0].tolist()
-        cv2.putText(area, text, (x + 4, y - 4), _FONT, 0.45, _bgr(color), 1, cv2.LINE_AA)
+        (tw, th), _ = cv2.getTextSize(text, _FONT, 0.45, 1)
+        x, y = x + 4, y - 4
+        while any(x < bx + bw and bx < x + tw and y - th < by and by - bh < y for bx, by, bw, bh in placed):
+            y += th + 4
+        placed.append((x, y, tw, th))
+        cv2.putText(area, text, (x, y), _FONT, 0.45, _bgr(color), 1, cv2.LINE_AA)
 
     # scale bar, lower left
     span_m = width_px / ppm
