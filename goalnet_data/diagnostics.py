@@ -21,7 +21,6 @@ Three checks, over vehicle rows (``AgentCategory.is_vehicle``), split into *movi
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -30,6 +29,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from goalnet_data.render import map_contexts
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.shards.dataset import ShardDataset
 
@@ -289,23 +289,12 @@ def nearest_lane_m(lanes: Iterable[NDArray[np.float32]]) -> float:
     return best
 
 
-def _contexts(table: pa.Table) -> list[Any] | None:
-    if not any(n.startswith("map_") for n in table.column_names):
-        return None
-    try:
-        module = importlib.import_module("goalnet_data.map_context")
-    except ImportError:
-        return None
-    from_table = module.map_context_from_table
-    return [from_table(table, i) for i in range(table.num_rows)]
-
-
 def diagnose_tables(tables: Iterable[pa.Table | pa.RecordBatch]) -> DiagnosticCounts:
     """Counts over tables of shard rows (their map context used when present)."""
     counts = DiagnosticCounts()
     for t in tables:
         table = t if isinstance(t, pa.Table) else pa.Table.from_batches([t])
-        counts.add(table, _contexts(table))
+        counts.add(table, map_contexts(table))
     return counts
 
 
@@ -327,7 +316,7 @@ def diagnose_dataset(dataset: ShardDataset) -> DiagnosticCounts:
             reader = pa.ipc.open_file(fh, options=options)
             for b in range(reader.num_record_batches):
                 table = pa.Table.from_batches([reader.get_batch(b)])
-                counts.add(table, _contexts(table))
+                counts.add(table, map_contexts(table))
     return counts
 
 

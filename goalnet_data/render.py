@@ -95,13 +95,18 @@ class LegendEntry:
     color: RGB
 
 
+def has_map_context(column_names: list[str]) -> bool:
+    """Whether a shard's columns include map context (``map_*`` besides the ``map_name`` key)."""
+    return any(name.startswith("map_") and name != "map_name" for name in column_names)
+
+
 def map_contexts(table: pa.Table) -> list[Any] | None:
     """Each row's map context, or None when this goalnet or the shard has none (the render then draws no map)."""
+    if not has_map_context(table.column_names):
+        return None
     try:  # by name: the module arrives with the map-context columns (fair-experiments branch)
         module = importlib.import_module("goalnet_data.map_context")
     except ImportError:
-        return None
-    if not any(name.startswith("map_") for name in table.column_names):
         return None
     from_table = module.map_context_from_table
     return [from_table(table, i) for i in range(table.num_rows)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -75,9 +76,15 @@ def test_non_vehicles_are_not_counted_as_vehicles() -> None:
 
 def test_far_from_lane_and_uncovered_map_with_map_context() -> None:
     near = make_context()
-    far = make_context()
-    far = type(far)(**{**far.__dict__, "lane_xy": tuple(lane + np.float32(30.0) for lane in far.lane_xy)})
-    empty = type(near)(**{**near.__dict__, "lane_xy": (), "lane_ids": ()})
+    far = dataclasses.replace(near, lane_xy=tuple(lane + np.float32(30.0) for lane in near.lane_xy))
+    empty = dataclasses.replace(
+        near,
+        lane_xy=(),
+        lane_ids=(),
+        lane_type=np.zeros(0, np.int8),
+        lane_is_intersection=np.zeros(0, bool),
+        lane_light=np.zeros(0, np.int8),
+    )
     c = DiagnosticCounts()
     table = _table([8.0] * 20, [2] * 20)
     c.add(table, [near] * 14 + [far] * 4 + [empty] * 2)

@@ -122,3 +122,28 @@ def test_title_has_full_ids_and_scale_bar_is_round() -> None:
     title = _title([row])
     assert row["actor_id"] in title and row["sample_id"] in title and row["scene_id"] in title
     assert _scale_length_m(100.0) == 20.0 and _scale_length_m(37.0) == 5.0 and _scale_length_m(4.0) == 0.5
+
+
+def test_map_context_is_read_through_the_contract_module(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+    import types
+
+    import pyarrow as pa
+
+    from goalnet_data.render import map_contexts
+
+    plain = pa.table({"map_name": ["boston-seaport"], "actor_id": ["a"]})
+    assert map_contexts(plain) is None  # map_name is a key, not map context
+    calls: list[int] = []
+    fake = types.ModuleType("goalnet_data.map_context")
+
+    def from_table(table: pa.Table, row: int) -> object:
+        calls.append(row)
+        return make_context()
+
+    fake.map_context_from_table = from_table  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "goalnet_data.map_context", fake)
+    with_ctx = pa.table({"map_name": ["m", "m"], "map_lane_xy": [[1.0], [2.0]]})
+    got = map_contexts(with_ctx)
+    assert got is not None and len(got) == 2 and calls == [0, 1]
+    assert map_contexts(plain) is None

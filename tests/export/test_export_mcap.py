@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -124,10 +125,16 @@ def test_export_builds_again_through_source_mcap(tmp_path: Path) -> None:
                 (np.stack([np.linspace(-60, 260, 33), np.zeros(33)], -1) - [x, lateral]).astype(np.float32),
                 (np.stack([np.linspace(-60, 260, 33), np.full(33, 3.5)], -1) - [x, lateral]).astype(np.float32),
             )
-            contexts.append(type(base)(**{**base.__dict__, "lane_xy": lanes, "lane_ids": ("L0", "L1"),
-                                          "lane_type": np.zeros(2, np.int8),
-                                          "lane_is_intersection": np.zeros(2, bool),
-                                          "lane_light": np.zeros(2, np.int8)}))
+            contexts.append(
+                dataclasses.replace(
+                    base,
+                    lane_xy=lanes,
+                    lane_ids=("L0", "L1"),
+                    lane_type=np.zeros(2, np.int8),
+                    lane_is_intersection=np.zeros(2, bool),
+                    lane_light=np.zeros(2, np.int8),
+                )
+            )
     out = tmp_path / "drive.mcap"
     assert write_rows_mcap(rows, out, contexts=contexts).lane_map
     built = tmp_path / "rebuilt"
