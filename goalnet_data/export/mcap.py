@@ -20,6 +20,10 @@ topic                      content
                            successors from the goal paths' lane sequences (only with map context, one map)
 =========================  ===================================================================================
 
+Scenes follow one another in time: a scene whose times overlap the previous one's is shifted to start 1 s after
+it ended (:func:`scene_offsets_us`; a single scene keeps its own times), so scrubbing never shows two scenes at
+once.
+
 So a file with map context satisfies the MCAP input contract (tracked objects + lane map) and builds again with
 ``goalnet-data build --source mcap``. Without map context there is no lane map to write and the file is for
 viewing only. The actors are the dataset's rows (its neighbour slots carry no ids, so they are not exported).
@@ -182,6 +186,31 @@ def lane_map_from_contexts(rows: Sequence[dict[str, Any]], contexts: Sequence[An
     }
 
 
+SCENE_GAP_US = 1_000_000
+"""Gap between scenes whose times overlap, once laid out one after the other."""
+
+
+def scene_offsets_us(rows: Sequence[dict[str, Any]]) -> dict[str, int]:
+    """Per scene, microseconds added to its times so that scenes follow one another without overlapping.
+
+    Scenes are taken in order of their first sample time; a scene that starts after the previous one ended keeps
+    its times (offset 0, so a single scene's file has the dataset's own times); one that would overlap starts
+    :data:`SCENE_GAP_US` after the previous one's end.
+    """
+    spans: dict[str, list[int]] = {}
+    for r in rows:
+        t = int(r["timestamp_us"])
+        lo_hi = spans.setdefault(str(r["scene_id"]), [t, t])
+        lo_hi[0], lo_hi[1] = min(lo_hi[0], t), max(lo_hi[1], t)
+    offsets: dict[str, int] = {}
+    end: int | None = None
+    for scene, (lo, hi) in sorted(spans.items(), key=lambda kv: (kv[1][0], kv[0])):
+        shift = 0 if end is None or lo > end else end + SCENE_GAP_US - lo
+        offsets[scene] = shift
+        end = hi + shift
+    return offsets
+
+
 def write_rows_mcap(
     rows: Sequence[dict[str, Any]],
     out: str | Path,
@@ -207,9 +236,15 @@ def write_rows_mcap(
     from mcap_protobuf.schema import build_file_descriptor_set
 
     out = Path(out)
+    offset_us = scene_offsets_us(rows)
     order = sorted(
         range(len(rows)),
-        key=lambda i: (int(rows[i]["timestamp_us"]), rows[i]["scene_id"], rows[i]["sample_id"], rows[i]["actor_id"]),
+        key=lambda i: (
+            int(rows[i]["timestamp_us"]) + offset_us[rows[i]["scene_id"]],
+            rows[i]["scene_id"],
+            rows[i]["sample_id"],
+            rows[i]["actor_id"],
+        ),
     )
     rows = [rows[i] for i in order]
     ctxs = [contexts[i] for i in order] if contexts is not None else [None] * len(rows)
@@ -246,10 +281,11 @@ def write_rows_mcap(
         if lane_map is not None and rows:
             sid = w.register_schema(C.LANE_MAP_SCHEMA, "jsonschema", json.dumps(C.lane_map_schema()).encode())
             lane_ch = int(w.register_channel(C.LANE_MAP_TOPIC, "json", sid))
-            t0 = int(rows[0]["timestamp_us"]) * 1000
+            t0 = (int(rows[0]["timestamp_us"]) + offset_us[rows[0]["scene_id"]]) * 1000
             emit(lane_ch, C.LANE_MAP_TOPIC, t0, json.dumps(lane_map).encode())
         for members in samples:
-            t_ns = int(rows[members[0]]["timestamp_us"]) * 1000
+            first = rows[members[0]]
+            t_ns = (int(first["timestamp_us"]) + offset_us[first["scene_id"]]) * 1000
             sec, nsec = divmod(t_ns, 1_000_000_000)
             msgs = {name: SceneUpdate() for name in TOPICS}
             for m in msgs.values():

@@ -151,3 +151,26 @@ def test_export_builds_again_through_source_mcap(tmp_path: Path) -> None:
         if r["velocity_valid"]:
             assert r["speed_mps"] == pytest.approx(8.0, abs=0.05)
     assert sum(r["velocity_valid"] for r in got) > len(got) // 2
+
+
+def test_overlapping_scenes_are_laid_out_one_after_the_other(tmp_path: Path) -> None:
+    from goalnet_data.export.mcap import SCENE_GAP_US, scene_offsets_us
+
+    rows = []
+    for scene in ("b", "a"):
+        for k in range(3):
+            row = make_row(scene_id=scene, sample_id=f"{scene}{k}")
+            row["timestamp_us"] = 1_000_000 + 500_000 * k  # both scenes at the same times
+            rows.append(row)
+    later = make_row(scene_id="c", sample_id="c0")
+    later["timestamp_us"] = 60_000_000
+    rows.append(later)
+    offsets = scene_offsets_us(rows)
+    assert offsets == {"a": 0, "b": 1_000_000 + SCENE_GAP_US, "c": 0}
+    write_rows_mcap(rows, tmp_path / "x.mcap")
+    objects = read_back(tmp_path / "x.mcap")[TOPICS["objects"]]
+    times = [t for t, _, _ in objects]
+    assert times == sorted(times) and len(set(times)) == 7
+    assert times[3] - times[2] == (SCENE_GAP_US + 0) * 1000  # a ends at 2 s, b starts 1 s later
+    for t, _, m in objects:
+        assert m.entities[0].timestamp.ToNanoseconds() == t
