@@ -13,6 +13,7 @@ from goalnet_model.cli import eval_main, train_main
 from goalnet_model.loader import Selection, ShardStream
 
 
+@pytest.mark.slow  # a full goalnet-eval pass over the toy dataset (its metrics dominate)
 def test_eval_exports_predictions(toy_shards: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     run = tmp_path / "run"
     assert train_main(["--shards", str(toy_shards), "--out", str(run), "--max-steps", "2", "--hidden", "8",
