@@ -73,7 +73,11 @@ def _export(args: argparse.Namespace) -> int:
     print(f"  messages    {topics}")
     print(
         "  lane map    "
-        + ("/map/lanes written: builds again with --source mcap" if summary.lane_map else "none (no map context)")
+        + (
+            "/map/lanes written: builds again with --source mcap"
+            if summary.lane_map
+            else "none (no map context); scene-info names the map: --source mcap --map-root <maps> builds again"
+        )
     )
     return 0
 

@@ -25,9 +25,10 @@ it ended (:func:`scene_offsets_us`; a single scene keeps its own times), so scru
 once.
 
 So a file with map context satisfies the MCAP input contract (tracked objects + lane map) and builds again with
-``goalnet-data build --source mcap``. Without map context there is no lane map to write and the file is for
-viewing only. The actors are the dataset's rows (its neighbour slots carry no ids, so they are not exported).
-Writes are atomic (a temporary name, then a rename).
+``goalnet-data build --source mcap``. Without map context there is no lane map to write; when the rows are on one
+map the file carries the ``scene-info`` metadata record with ``location`` = the map name, so a nuScenes-based
+export builds again with ``--source mcap --map-root <nuScenes maps>``. The actors are the dataset's rows (its
+neighbour slots carry no ids, so they are not exported). Writes are atomic (a temporary name, then a rename).
 """
 
 from __future__ import annotations
@@ -271,6 +272,10 @@ def write_rows_mcap(
             )
             return int(w.register_channel(topic, "protobuf", sid))
 
+        maps = sorted({str(r["map_name"]) for r in rows})
+        if len(maps) == 1:  # lets --source mcap --map-root find the map when there is no lane map channel
+            scenes = sorted({str(r["scene_id"]) for r in rows})
+            w.add_metadata(C.SCENE_INFO_METADATA, {"location": maps[0], "name": scenes[0] if len(scenes) == 1 else ""})
         channels = {name: proto_channel(topic, SceneUpdate) for name, topic in TOPICS.items()}
         tf_channel = proto_channel(C.TF_TOPIC, FrameTransform)
 

@@ -101,6 +101,11 @@ def test_without_map_context_or_predictions(tmp_path: Path) -> None:
     assert C.LANE_MAP_TOPIC not in got and TOPICS["lanes"] not in got and TOPICS["predictions"] not in got
     assert len(got[TOPICS["objects"]]) == 2
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically
+    from mcap.reader import make_reader
+
+    with open(out, "rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    assert meta[C.SCENE_INFO_METADATA] == {"location": "boston-seaport", "name": "scene-0001"}
 
 
 def test_export_builds_again_through_source_mcap(tmp_path: Path) -> None:

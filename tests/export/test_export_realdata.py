@@ -52,3 +52,29 @@ def test_export_one_real_scene(mini_val: Path, tmp_path: Path) -> None:
         {s for s, sc in zip(table.column("sample_id").to_pylist(), table.column("scene_id").to_pylist(), strict=True)
          if sc == scene}
     )  # fmt: skip
+
+
+def test_real_scene_builds_again_through_source_mcap(mini_val: Path, tmp_path: Path) -> None:
+    """No map context: the scene-info location and --map-root give the same map, hence the same rows."""
+    import numpy as np
+
+    from goalnet_data.pipeline.build import build_dataset
+    from goalnet_data.pipeline.config import load_pipeline
+    from goalnet_data.sources.mcap.build_source import McapConfig, McapSource
+
+    ds = open_dataset(str(mini_val))
+    table = ds.read_all()
+    scene = table.column("scene_id")[0].as_py()
+    export_dataset_mcap(ds, tmp_path / "s.mcap", scenes=[scene])
+    source = McapSource.from_inputs([tmp_path / "s.mcap"], McapConfig(map_root=str(REALDATA_MINI / "maps")))
+    build_dataset(source, tmp_path / "again", load_pipeline(None), workers=1)
+    want = {(r["timestamp_us"], r["actor_id"]): r for r in table.to_pylist() if r["scene_id"] == scene}
+    got = {(r["timestamp_us"], r["actor_id"]): r for r in open_dataset(str(tmp_path / "again")).read_all().to_pylist()}
+    assert got.keys() == want.keys()
+    for key, r in got.items():
+        w = want[key]
+        np.testing.assert_allclose(r["world_from_actor"], w["world_from_actor"], atol=1e-6)
+        assert r["num_goals"] == w["num_goals"]
+        np.testing.assert_allclose(np.array(r["goal_paths_xy"]), np.array(w["goal_paths_xy"]), atol=1e-4)
+        if w["has_full_future"]:
+            np.testing.assert_allclose(r["future_xy"], w["future_xy"], atol=1e-4)
