@@ -202,6 +202,7 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
+    import pyarrow as pa
     import pyarrow.compute as pc
 
     from goalnet_data.render import IMAGE_SUFFIXES, map_contexts, render_rows
@@ -210,24 +211,37 @@ def _render(args: argparse.Namespace) -> int:
     try:
         check_out_file(args.out, suffixes=IMAGE_SUFFIXES)
         ds = open_dataset(args.dataset)
-        rows: list[dict[str, Any]] = []
-        contexts: list[Any] | None = []
-        for i in range(len(ds.shards)):
+        parts: list[pa.Table] = []
+        for i in range(len(ds.shards)):  # a unique prefix of an id is accepted too
             t = ds.read_shard(i)
-            mask = pc.equal(t.column("sample_id"), args.sample)
+            mask = pc.starts_with(t.column("sample_id"), pattern=args.sample)
             if args.actor:
-                mask = pc.and_(mask, pc.equal(t.column("actor_id"), args.actor))
-            picked = t.filter(mask)
-            rows.extend(picked.to_pylist())
-            found = map_contexts(picked)
-            contexts = None if found is None or contexts is None else [*contexts, *found]
-        if not rows:
+                mask = pc.and_(mask, pc.starts_with(t.column("actor_id"), pattern=args.actor))
+            parts.append(t.filter(mask))
+        picked = pa.concat_tables(parts) if parts else None
+        if picked is None or picked.num_rows == 0:
             return _fail(
                 f"{args.dataset}: no row with sample_id {args.sample!r}"
                 + (f" and actor {args.actor!r}" if args.actor else "")
             )
-        render_rows(rows, args.out, contexts=contexts)
+        sample = _unique_id(picked.column("sample_id").to_pylist(), args.sample, "--sample")
+        picked = picked.filter(pc.equal(picked.column("sample_id"), sample))
+        if args.actor:
+            actor = _unique_id(picked.column("actor_id").to_pylist(), args.actor, "--actor")
+            picked = picked.filter(pc.equal(picked.column("actor_id"), actor))
+        rows = picked.to_pylist()
+        render_rows(rows, args.out, contexts=map_contexts(picked))
     except (GoalnetError, ValueError) as exc:
         return _fail(str(exc))
-    print(f"wrote {args.out} ({len(rows)} actor(s) of sample {args.sample})")
+    print(f"wrote {args.out} ({len(rows)} actor(s) of sample {sample})")
     return 0
+
+
+def _unique_id(found: list[str], given: str, option: str) -> str:
+    """``given`` itself when it is one of ``found``, else the one id it is a prefix of; ambiguity is an error."""
+    ids = sorted(set(found))
+    if given in ids:
+        return given
+    if len(ids) > 1:
+        raise ValueError(f"{option} {given!r} is ambiguous: {len(ids)} ids start with it ({', '.join(ids[:3])}, ...)")
+    return ids[0]

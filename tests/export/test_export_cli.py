@@ -86,3 +86,17 @@ def test_inspect_prints_ids_in_full_and_warnings(dataset: Path, capsys: pytest.C
     assert f"sample_id={row['sample_id']} " in text and f"actor_id={row['actor_id']} " in text
     assert main(["inspect", str(dataset), "--json"]) == 0
     assert isinstance(json.loads(capsys.readouterr().out)["warnings"], list)
+
+
+def test_render_accepts_a_unique_id_prefix(dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    table = open_dataset(str(dataset)).read_all()
+    samples = sorted(set(table.column("sample_id").to_pylist()))
+    sample = samples[0]
+    # the shortest prefix that no other sample id shares
+    prefix = next(sample[:n] for n in range(1, len(sample) + 1) if sum(s.startswith(sample[:n]) for s in samples) == 1)
+    out = tmp_path / "p.png"
+    assert main(["render", str(dataset), "--sample", prefix, "--out", str(out)]) == 0
+    assert f"of sample {sample}" in capsys.readouterr().out
+    shared = next(sample[:n] for n in range(len(sample), 0, -1) if sum(s.startswith(sample[:n]) for s in samples) > 1)
+    assert main(["render", str(dataset), "--sample", shared, "--out", str(out)]) == 1
+    _one_line_error(capsys, "is ambiguous")
