@@ -35,21 +35,26 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
 
 
 class HelpFormatter(argparse.HelpFormatter):
-    """Shows every option's default (unless the help already says it, or there is none); keeps paragraphs."""
+    """Shows every optional option's default (unless its help says it; ``none``: not given); keeps paragraphs."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
         default = action.default
         if (
             not action.option_strings
-            or default is None
+            or action.required
             or default is False
             or default == argparse.SUPPRESS
             or "default" in text.lower()
             or isinstance(action, argparse._VersionAction | argparse._HelpAction)
         ):
             return action.help
-        shown = ", ".join(map(str, default)) if isinstance(default, list | tuple) else "%(default)s"
+        if default is None:
+            shown = "none"
+        elif isinstance(default, list | tuple):
+            shown = ", ".join(map(str, default))
+        else:
+            shown = "%(default)s"
         return f"{text} (default: {shown})".lstrip()
 
     def _fill_text(self, text: str, width: int, indent: str) -> str:

@@ -44,7 +44,7 @@ def test_every_option_shows_its_default_and_every_command_has_a_description() ->
             if not action.option_strings or action.help == argparse.SUPPRESS:
                 continue
             default = action.default
-            if default in (None, False, argparse.SUPPRESS) or isinstance(action, argparse._VersionAction):
+            if action.required or default in (False, argparse.SUPPRESS) or isinstance(action, argparse._VersionAction):
                 continue
             text = formatter._expand_help(action) if action.help is not None else ""
             assert "default" in text.lower(), f"{name} {action.option_strings}: default {default!r} not in help"

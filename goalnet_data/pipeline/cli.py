@@ -33,7 +33,9 @@ def register(sub: Any) -> None:
     p.add_argument("--objects-topic", default=None, help="tracked-object topic (MCAP; default /markers/annotations)")
     p.add_argument("--out", required=True, help="output dataset directory")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    p.add_argument("--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file")
+    p.add_argument(
+        "--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file (default: goalnet-paper)"
+    )
     p.add_argument("--overwrite", action="store_true", help="replace a dataset built with another config")
     p.add_argument("--strict", action="store_true", help="a broken scene stops the build")
     p.add_argument("--quiet", action="store_true", help="no progress")
