@@ -103,10 +103,18 @@ class Progress:
         total: scenes to do in all.
         enabled: show anything.
         done: scenes already done (kept from an unfinished build).
+        interval_s: ignored (kept for callers); the intervals are :func:`progress_bar`'s.
         stream: where to write (default stderr).
     """
 
-    def __init__(self, total: int, enabled: bool = True, done: int = 0, stream: IO[str] | None = None) -> None:
+    def __init__(
+        self,
+        total: int,
+        enabled: bool = True,
+        done: int = 0,
+        interval_s: float | None = None,
+        stream: IO[str] | None = None,
+    ) -> None:
         """Start the clock."""
         self.total = total
         self.done = done
