@@ -22,14 +22,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
-from goalnet_data.render import map_contexts
+from goalnet_data.render import context_reader
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.shards.dataset import ShardDataset
 
@@ -107,8 +107,16 @@ class DiagnosticCounts:
     lane_distance_m: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     """Per scene, each moving vehicle's distance to its nearest local lane centerline (inf: none in the window)."""
 
-    def add(self, table: pa.Table | pa.RecordBatch, contexts: list[Any] | None = None) -> None:
-        """Count a batch of rows (shard columns; ``contexts``: their map contexts, when there are any)."""
+    def add(
+        self, table: pa.Table | pa.RecordBatch, contexts: Sequence[Any] | Callable[[int], Any] | None = None
+    ) -> None:
+        """Count a batch of rows (shard columns).
+
+        Args:
+            table: the rows.
+            contexts: their map contexts, as a sequence or a ``row -> MapContext`` reader (only the moving
+                vehicles' are read); None: no map context.
+        """
         if table.num_rows == 0:
             return
         col = {c: np.asarray(table.column(c).to_numpy(zero_copy_only=False)) for c in _COLUMNS}
@@ -132,8 +140,9 @@ class DiagnosticCounts:
         if contexts is None:
             return
         self.map_rows += table.num_rows
-        for i in np.flatnonzero(moving):
-            self.lane_distance_m.setdefault(str(scene_ids[i]), []).append(nearest_lane_m(contexts[i].lane_xy))
+        read = contexts if callable(contexts) else contexts.__getitem__
+        for i in np.flatnonzero(moving).tolist():
+            self.lane_distance_m.setdefault(str(scene_ids[i]), []).append(nearest_lane_m(read(i).lane_xy))
 
     def findings(self, thresholds: Thresholds | None = None, search_radius_m: float = 2.0) -> list[Finding]:
         """The warnings these counts call for (an empty list: nothing suspicious)."""
@@ -294,7 +303,7 @@ def diagnose_tables(tables: Iterable[pa.Table | pa.RecordBatch]) -> DiagnosticCo
     counts = DiagnosticCounts()
     for t in tables:
         table = t if isinstance(t, pa.Table) else pa.Table.from_batches([t])
-        counts.add(table, map_contexts(table))
+        counts.add(table, context_reader(table))
     return counts
 
 
@@ -316,7 +325,7 @@ def diagnose_dataset(dataset: ShardDataset) -> DiagnosticCounts:
             reader = pa.ipc.open_file(fh, options=options)
             for b in range(reader.num_record_batches):
                 table = pa.Table.from_batches([reader.get_batch(b)])
-                counts.add(table, map_contexts(table))
+                counts.add(table, context_reader(table))
     return counts
 
 

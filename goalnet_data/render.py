@@ -17,6 +17,7 @@ import dataclasses
 import importlib
 import logging
 import textwrap
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -100,8 +101,8 @@ def has_map_context(column_names: list[str]) -> bool:
     return any(name.startswith("map_") and name != "map_name" for name in column_names)
 
 
-def map_contexts(table: pa.Table) -> list[Any] | None:
-    """Each row's map context, or None when this goalnet or the shard has none (the render then draws no map)."""
+def context_reader(table: pa.Table) -> Callable[[int], Any] | None:
+    """``row -> MapContext`` over a table, or None when this goalnet or the table has no map context."""
     if not has_map_context(table.column_names):
         return None
     try:  # by name: the module arrives with the map-context columns (fair-experiments branch)
@@ -109,7 +110,17 @@ def map_contexts(table: pa.Table) -> list[Any] | None:
     except ImportError:
         return None
     from_table = module.map_context_from_table
-    return [from_table(table, i) for i in range(table.num_rows)]
+
+    def read(row: int) -> Any:
+        return from_table(table, row)
+
+    return read
+
+
+def map_contexts(table: pa.Table) -> list[Any] | None:
+    """Each row's map context, or None when this goalnet or the shard has none (the render then draws no map)."""
+    read = context_reader(table)
+    return None if read is None else [read(i) for i in range(table.num_rows)]
 
 
 def _box(xy: Array, yaw: float, length: float, width: float) -> Array:

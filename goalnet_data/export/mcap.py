@@ -145,18 +145,70 @@ def _line(entity: Any, points: Array, color: tuple[int, int, int], thickness: fl
         line.points.add(x=float(x), y=float(y), z=0.05)
 
 
+def _distance_to_polyline(points: Array, line: Array) -> Array:
+    """(T,) distance of each point to a (K, 2) polyline, K >= 2."""
+    a, ab = line[:-1], np.diff(line, axis=0)  # (S, 2)
+    ap = points[:, None, :] - a[None]  # (T, S, 2)
+    t = np.clip((ap * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)[None], 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    out: Array = np.hypot(*np.moveaxis(points[:, None, :] - closest, -1, 0)).min(axis=1)
+    return out
+
+
+def merge_lane_pieces(pieces: Sequence[Array], tolerance_m: float = 0.05) -> Array:
+    """One centerline from pieces of it (each in travel direction), as clipped by the rows' map windows.
+
+    Starting from the longest piece, a piece that starts on the merged line and leaves it extends it at the end,
+    one that joins it from outside extends it at the start, one lying on it adds nothing; repeated until nothing
+    changes. Pieces that never touch the merged line (a lane seen in windows that do not overlap) are dropped.
+
+    Args:
+        pieces: (K_i, 2) polylines, world frame.
+        tolerance_m: a point within this of the merged line lies on it.
+
+    Returns:
+        (K, 2) centerline (empty (0, 2) without a piece of two points).
+    """
+    from goalnet_data.geometry.polyline import remove_repeated_points
+
+    usable = [q for q in (remove_repeated_points(p) for p in pieces) if len(q) >= 2]
+    if not usable:
+        return np.zeros((0, 2))
+    usable.sort(key=lambda q: -float(np.hypot(*np.diff(q, axis=0).T).sum()))
+    merged, rest = usable[0], usable[1:]
+    changed = True
+    while rest and changed:
+        changed, left = False, []
+        for q in rest:
+            on = _distance_to_polyline(q, merged) <= tolerance_m
+            if on.all():
+                changed = True  # covered
+            elif not on.any():
+                left.append(q)
+            else:
+                first, last = int(np.argmax(on)), len(on) - 1 - int(np.argmax(on[::-1]))
+                head, tail = q[:first], q[last + 1 :]
+                merged = remove_repeated_points(np.vstack([head, merged, tail]))
+                changed = True
+        rest = left
+    if rest:
+        log.debug("export: %d lane piece(s) do not touch the rest of their lane and are left out", len(rest))
+    return merged
+
+
 def lane_map_from_contexts(rows: Sequence[dict[str, Any]], contexts: Sequence[Any]) -> dict[str, Any] | None:
     """A ``goalnet.LaneMap`` message from the rows' local lanes (world frame), or None without lanes / maps.
 
-    Lanes are deduplicated by id (first seen wins); successors are the consecutive pairs of every goal path's
-    ``goal_lane_ids`` whose both lanes are in the map.
+    Each lane's pieces (clipped by every row's window, a lane that re-enters a window once per piece) are
+    merged into one centerline (:func:`merge_lane_pieces`); successors are the consecutive pairs of every goal
+    path's ``goal_lane_ids`` whose both lanes are in the map.
     """
     maps = {str(r["map_name"]) for r in rows}
     if len(maps) != 1:
         if maps:
             log.warning("export: %d maps in the selection, no /map/lanes written (export one scene)", len(maps))
         return None
-    lanes: dict[str, list[list[float]]] = {}
+    pieces: dict[str, list[Array]] = {}
     intersection: dict[str, bool] = {}
     for row, ctx in zip(rows, contexts, strict=True):
         if ctx is None:
@@ -164,9 +216,11 @@ def lane_map_from_contexts(rows: Sequence[dict[str, Any]], contexts: Sequence[An
         pose = np.asarray(row["world_from_actor"], dtype=np.float64)
         flags = np.asarray(getattr(ctx, "lane_is_intersection", np.zeros(len(ctx.lane_ids), bool)), dtype=bool)
         for lane_id, xy, inter in zip(ctx.lane_ids, ctx.lane_xy, flags.tolist(), strict=True):
-            if lane_id not in lanes and len(xy) >= 2:
-                lanes[lane_id] = _world(xy, pose).tolist()
-                intersection[lane_id] = bool(inter)
+            if len(xy) >= 2:
+                pieces.setdefault(lane_id, []).append(_world(xy, pose))
+                intersection[lane_id] = intersection.get(lane_id, False) or bool(inter)
+    lanes = {lid: merge_lane_pieces(p) for lid, p in pieces.items()}
+    lanes = {lid: xy for lid, xy in lanes.items() if len(xy) >= 2}
     if not lanes:
         return None
     successors: dict[str, list[str]] = {lid: [] for lid in lanes}
@@ -179,7 +233,7 @@ def lane_map_from_contexts(rows: Sequence[dict[str, Any]], contexts: Sequence[An
         "map_name": next(iter(maps)),
         "frame_id": C.WORLD_FRAME,
         "lanes": [
-            {"id": lid, "centerline": xy, "successors": successors[lid], "is_intersection": intersection[lid]}
+            {"id": lid, "centerline": xy.tolist(), "successors": successors[lid], "is_intersection": intersection[lid]}
             for lid, xy in lanes.items()
         ],
         "stop_lines": [],

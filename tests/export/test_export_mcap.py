@@ -30,7 +30,7 @@ def test_topics_schemas_counts_and_geometry(tmp_path: Path) -> None:
     rows = _two_samples()
     preds = {(r["sample_id"], r["actor_id"]): make_predictions() for r in rows}
     out = tmp_path / "x.mcap"
-    summary = write_rows_mcap(rows[::-1], out, contexts=[make_context()] * 4, predictions=preds)
+    summary = write_rows_mcap(rows[::-1], out, contexts=[None, None, None, make_context()], predictions=preds)
     assert summary.samples == 2 and summary.actors == 2 and summary.lane_map
     got = read_back(out)
     for topic in TOPICS.values():
@@ -179,3 +179,51 @@ def test_overlapping_scenes_are_laid_out_one_after_the_other(tmp_path: Path) -> 
     assert times[3] - times[2] == (SCENE_GAP_US + 0) * 1000  # a ends at 2 s, b starts 1 s later
     for t, _, m in objects:
         assert m.entities[0].timestamp.ToNanoseconds() == t
+
+
+def test_lane_pieces_from_many_windows_merge_into_one_centerline() -> None:
+    from goalnet_data.export.mcap import merge_lane_pieces
+
+    theta = np.linspace(0, np.pi, 181)
+    lane = np.stack([50 * np.cos(theta), 50 * np.sin(theta)], axis=-1)[::-1]  # a half circle, 1 degree steps
+
+    def pieces_in(lo: int, hi: int) -> np.ndarray:
+        return lane[lo:hi]
+
+    windows = [(60, 100), (10, 70), (90, 150), (20, 40), (140, 150)]  # overlapping windows along the lane
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        order = rng.permutation(len(windows))
+        merged = merge_lane_pieces([pieces_in(*windows[i]) for i in order])
+        np.testing.assert_allclose(merged, lane[10:150], atol=1e-9)
+    with_gap = merge_lane_pieces([lane[0:30], lane[100:120], lane[25:60]])  # 100..120 touches nothing: dropped
+    np.testing.assert_allclose(with_gap, lane[0:60], atol=1e-9)
+    assert merge_lane_pieces([lane[:1]]).shape == (0, 2)
+
+
+def test_lane_map_merges_the_pieces_of_every_row(tmp_path: Path) -> None:
+    from goalnet_data.export.mcap import lane_map_from_contexts
+
+    lane = np.stack([np.linspace(0, 200, 201), np.zeros(201)], axis=-1)
+    rows, contexts = [], []
+    base = make_context()
+    for k, x in enumerate((10.0, 60.0, 110.0)):  # each row sees lane L from x - 20 to x + 40
+        row = make_row(pose=(x, 0.0, 0.0), sample_id=f"s{k}")
+        row["goal_lane_ids"] = [["L", "M"]]
+        rows.append(row)
+        piece = (lane[int(x) - 10 : int(x) + 41] - [x, 0.0]).astype(np.float32)
+        contexts.append(
+            dataclasses.replace(
+                base,
+                lane_xy=(piece, piece[:3] + np.float32(0.0), (np.array([[1.0, 5.0], [3.0, 5.0]], np.float32))),
+                lane_ids=("L", "L", "M"),
+                lane_type=np.zeros(3, np.int8),
+                lane_is_intersection=np.zeros(3, bool),
+                lane_light=np.zeros(3, np.int8),
+            )
+        )
+    msg = lane_map_from_contexts(rows, contexts)
+    assert msg is not None
+    lanes = {lane_["id"]: lane_ for lane_ in msg["lanes"]}
+    np.testing.assert_allclose(np.array(lanes["L"]["centerline"]), lane[0:151], atol=1e-4)
+    assert lanes["L"]["successors"] == ["M"] and lanes["M"]["successors"] == []
