@@ -1,12 +1,13 @@
 """``goalnet-data render``: one sample drawn like the paper's figures (opencv; PNG or JPEG by file extension).
 
-What is drawn, bottom to top, in the world frame around the actor(s): the drivable area and crosswalks and the
-local lane centerlines from the row's map context (:mod:`goalnet_data.map_context`, when the shard carries it;
-no map otherwise), the goal paths (each in its own colour from :data:`GOAL_COLORS`, which no other element
-uses; thick: the path the actor follows), the predictions (when given) with line width by probability and the
-top-k labelled with their probability, the history, the ground-truth future, the other actors and the actor.
-A side panel holds the legend, built from what was actually drawn, so it cannot disagree with the picture; a
-scale bar sits in the lower left; the title names the scene, sample and actor ids in full.
+What is drawn, bottom to top, in the world frame around the actor(s): the drivable area and crosswalks, the local
+lane centerlines and the traffic controls (stop lines; signs and lights as dots) from the row's map context
+(:mod:`goalnet_data.map_context`, when the shard carries it; no map otherwise), the goal paths (each in its own
+colour from :data:`GOAL_COLORS`, which no other element uses; thick: the path the actor follows), the predictions
+(when given) with line width by probability and the top-k labelled with their probability, the history, the ground-
+truth future, the other actors and the actor. A side panel holds the legend, built from what was actually drawn, so
+it cannot disagree with the picture; a scale bar sits in the lower left; the title names the scene, sample and actor
+ids in full.
 
 All colours are RGB here (converted to opencv's BGR when drawing).
 """
@@ -43,6 +44,7 @@ FUTURE_COLOR: RGB = (0, 0, 0)
 PREDICTION_COLOR: RGB = (220, 20, 60)
 ACTOR_COLOR: RGB = (255, 140, 0)
 OTHER_COLOR: RGB = (95, 95, 95)
+CONTROL_COLOR: RGB = (255, 0, 255)
 GOAL_COLORS: tuple[RGB, ...] = (
     (0, 150, 136),
     (148, 0, 211),
@@ -66,6 +68,7 @@ ELEMENT_COLORS: dict[str, RGB] = {
     "prediction": PREDICTION_COLOR,
     "actor": ACTOR_COLOR,
     "other actors": OTHER_COLOR,
+    "stop line / sign / light": CONTROL_COLOR,
 }
 
 TOP_K_LABELLED = 3
@@ -176,6 +179,9 @@ def _collect(
                 if len(lane) >= 2:
                     sc.lines.append(("lane", world(lane), LANE_COLOR, 2))
                     sc.legend["lane centerline"] = LANE_COLOR
+            for segment in np.asarray(getattr(ctx, "control_xy", np.zeros((0, 2, 2)))).reshape(-1, 2, 2):
+                sc.lines.append(("control", world(segment), CONTROL_COLOR, 3))  # a sign or light: both ends equal
+                sc.legend["stop line / sign / light"] = CONTROL_COLOR
         for g, (path, valid) in enumerate(zip(row["goal_paths_xy"], row["goal_paths_valid"], strict=True)):
             number = goals_used + g if per_goal else g
             color = GOAL_COLORS[number % len(GOAL_COLORS)]
@@ -309,10 +315,14 @@ def draw_rows(
 
     for poly, color in sorted(sc.polygons, key=lambda pc: pc[1] == CROSSWALK_COLOR):  # crosswalks over the area
         cv2.fillPoly(area, [px(poly)], _bgr(color), cv2.LINE_AA)
-    for kind in ("lane", "goal", "pred", "history", "future"):
+    for kind in ("lane", "control", "goal", "pred", "history", "future"):
         for k, p, color, w in sc.lines:
             if k == kind and len(p) >= 2:
-                cv2.polylines(area, [px(p)], False, _bgr(color), w, cv2.LINE_AA)
+                if kind == "control" and np.allclose(p[0], p[-1]):
+                    x, y = px(p[:1])[0].tolist()
+                    cv2.circle(area, (x, y), 4, _bgr(color), -1, cv2.LINE_AA)
+                else:
+                    cv2.polylines(area, [px(p)], False, _bgr(color), w, cv2.LINE_AA)
     for b, color in sc.boxes:  # the actors last, over the others
         cv2.fillPoly(area, [px(b)], _bgr(color), cv2.LINE_AA)
     placed: list[tuple[int, int, int, int]] = []

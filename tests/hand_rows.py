@@ -122,8 +122,8 @@ def make_context() -> MapContext:
         lane_type=np.zeros(3, np.int8),
         lane_is_intersection=np.array([False, True, False]),
         lane_light=np.zeros(3, np.int8),
-        control_xy=np.zeros((0, 2, 2), np.float32),
-        control_kind=np.zeros(0, np.int8),
+        control_xy=np.array([[[28.5, -7.0], [28.5, 0.0]], [[27.0, 6.0], [27.0, 6.0]]], np.float32),
+        control_kind=np.array([0, 1], np.int8),  # a stop line before the crosswalk, a stop sign
         polygon_xy=(drivable, crosswalk),
         polygon_kind=np.array([1, 0], np.int8),
     )

@@ -62,7 +62,8 @@ def test_legend_colours_are_distinct_and_all_drawn() -> None:
     assert len(set(colors)) == len(colors), entries
     labels = [e.label for e in entries]
     assert labels[:2] == ["goal 1 (followed)", "goal 2"]
-    assert {"drivable area", "crosswalk", "lane centerline", "history", "future (truth)", "actor"} <= set(labels)
+    drawn = {"drivable area", "crosswalk", "lane centerline", "stop line / sign / light", "history", "actor"}
+    assert drawn <= set(labels)
     img = draw_rows(case["rows"], case["predictions"], case["contexts"])
     legend_width = 250
     picture = img[:, :-legend_width]
