@@ -316,56 +316,62 @@ def write_rows_mcap(
             samples.append([i])
     tmp = out.with_name(f".{out.name}.tmp")
     out.parent.mkdir(parents=True, exist_ok=True)
-    with open(tmp, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD)
-        w.start(profile="", library="goalnet export")
+    try:
+        with open(tmp, "wb") as fh:
+            w = Writer(fh, compression=CompressionType.ZSTD)
+            w.start(profile="", library="goalnet export")
 
-        def proto_channel(topic: str, cls: Any) -> int:
-            sid = w.register_schema(
-                cls.DESCRIPTOR.full_name, "protobuf", build_file_descriptor_set(cls).SerializeToString()
-            )
-            return int(w.register_channel(topic, "protobuf", sid))
-
-        maps = sorted({str(r["map_name"]) for r in rows})
-        if len(maps) == 1:  # lets --source mcap --map-root find the map when there is no lane map channel
-            scenes = sorted({str(r["scene_id"]) for r in rows})
-            w.add_metadata(C.SCENE_INFO_METADATA, {"location": maps[0], "name": scenes[0] if len(scenes) == 1 else ""})
-        channels = {name: proto_channel(topic, SceneUpdate) for name, topic in TOPICS.items()}
-        tf_channel = proto_channel(C.TF_TOPIC, FrameTransform)
-
-        def emit(channel: int, topic: str, t_ns: int, data: bytes) -> None:
-            w.add_message(channel, t_ns, data, t_ns)
-            counts[topic] += 1
-
-        if lane_map is not None and rows:
-            sid = w.register_schema(C.LANE_MAP_SCHEMA, "jsonschema", json.dumps(C.lane_map_schema()).encode())
-            lane_ch = int(w.register_channel(C.LANE_MAP_TOPIC, "json", sid))
-            t0 = (int(rows[0]["timestamp_us"]) + offset_us[rows[0]["scene_id"]]) * 1000
-            emit(lane_ch, C.LANE_MAP_TOPIC, t0, json.dumps(lane_map).encode())
-        for members in samples:
-            first = rows[members[0]]
-            t_ns = (int(first["timestamp_us"]) + offset_us[first["scene_id"]]) * 1000
-            sec, nsec = divmod(t_ns, 1_000_000_000)
-            msgs = {name: SceneUpdate() for name in TOPICS}
-            for m in msgs.values():
-                m.deletions.add(type=1).timestamp.FromNanoseconds(t_ns)  # ALL: each message is a snapshot
-            for i in members:
-                _add_actor(rows[i], ctxs[i], predictions, msgs, sec, nsec)
-                pose = rows[i]["world_from_actor"]
-                tf = FrameTransform(
-                    parent_frame_id=C.WORLD_FRAME, child_frame_id=ACTOR_FRAME_PREFIX + rows[i]["actor_id"]
+            def proto_channel(topic: str, cls: Any) -> int:
+                sid = w.register_schema(
+                    cls.DESCRIPTOR.full_name, "protobuf", build_file_descriptor_set(cls).SerializeToString()
                 )
-                tf.timestamp.seconds, tf.timestamp.nanos = sec, nsec
-                tf.translation.x, tf.translation.y = float(pose[0]), float(pose[1])
-                tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = _quaternion(float(pose[2]))
-                emit(tf_channel, C.TF_TOPIC, t_ns, tf.SerializeToString())
-            for name, m in msgs.items():
-                if (name == "lanes" and contexts is None) or (name == "predictions" and predictions is None):
-                    continue
-                emit(channels[name], TOPICS[name], t_ns, m.SerializeToString())
-            if on_sample is not None:
-                on_sample()
-        w.finish()  # type: ignore[no-untyped-call]
+                return int(w.register_channel(topic, "protobuf", sid))
+
+            maps = sorted({str(r["map_name"]) for r in rows})
+            if len(maps) == 1:  # lets --source mcap --map-root find the map when there is no lane map channel
+                scenes = sorted({str(r["scene_id"]) for r in rows})
+                w.add_metadata(
+                    C.SCENE_INFO_METADATA, {"location": maps[0], "name": scenes[0] if len(scenes) == 1 else ""}
+                )
+            channels = {name: proto_channel(topic, SceneUpdate) for name, topic in TOPICS.items()}
+            tf_channel = proto_channel(C.TF_TOPIC, FrameTransform)
+
+            def emit(channel: int, topic: str, t_ns: int, data: bytes) -> None:
+                w.add_message(channel, t_ns, data, t_ns)
+                counts[topic] += 1
+
+            if lane_map is not None and rows:
+                sid = w.register_schema(C.LANE_MAP_SCHEMA, "jsonschema", json.dumps(C.lane_map_schema()).encode())
+                lane_ch = int(w.register_channel(C.LANE_MAP_TOPIC, "json", sid))
+                t0 = (int(rows[0]["timestamp_us"]) + offset_us[rows[0]["scene_id"]]) * 1000
+                emit(lane_ch, C.LANE_MAP_TOPIC, t0, json.dumps(lane_map).encode())
+            for members in samples:
+                first = rows[members[0]]
+                t_ns = (int(first["timestamp_us"]) + offset_us[first["scene_id"]]) * 1000
+                sec, nsec = divmod(t_ns, 1_000_000_000)
+                msgs = {name: SceneUpdate() for name in TOPICS}
+                for m in msgs.values():
+                    m.deletions.add(type=1).timestamp.FromNanoseconds(t_ns)  # ALL: each message is a snapshot
+                for i in members:
+                    _add_actor(rows[i], ctxs[i], predictions, msgs, sec, nsec)
+                    pose = rows[i]["world_from_actor"]
+                    tf = FrameTransform(
+                        parent_frame_id=C.WORLD_FRAME, child_frame_id=ACTOR_FRAME_PREFIX + rows[i]["actor_id"]
+                    )
+                    tf.timestamp.seconds, tf.timestamp.nanos = sec, nsec
+                    tf.translation.x, tf.translation.y = float(pose[0]), float(pose[1])
+                    tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = _quaternion(float(pose[2]))
+                    emit(tf_channel, C.TF_TOPIC, t_ns, tf.SerializeToString())
+                for name, m in msgs.items():
+                    if (name == "lanes" and contexts is None) or (name == "predictions" and predictions is None):
+                        continue
+                    emit(channels[name], TOPICS[name], t_ns, m.SerializeToString())
+                if on_sample is not None:
+                    on_sample()
+            w.finish()  # type: ignore[no-untyped-call]
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # our own partial file, never visible under the real name
+        raise
     tmp.replace(out)
     return ExportSummary(
         out,
