@@ -378,5 +378,9 @@ def render_rows(
     data = encode_image(draw_rows(rows, predictions, contexts, pixels_per_m, margin_m), out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(out)
+    try:
+        tmp.write_bytes(data)
+        tmp.replace(out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
