@@ -151,7 +151,7 @@ def baseline_rss() -> int:
 def world_comparison(tmp: Path, scenes: int) -> dict[str, object]:
     """nuScenes build of a synthetic world vs the MCAP build of the same world (when the writers exist)."""
     try:
-        from goalnet_data.sources.mcap.writer import write_world_mcap  # noqa: F401
+        from goalnet_data.sources.synthetic.mcap_writer import write_world_mcap  # noqa: F401
         from goalnet_data.sources.nuscenes.build_source import NuScenesSource  # noqa: F401
         from goalnet_data.sources.synthetic.nuscenes_writer import write_nuscenes  # noqa: F401
     except ImportError as exc:
@@ -161,7 +161,7 @@ import json, time
 from goalnet_data.pipeline.build import build_dataset
 from goalnet_data.pipeline.config import PipelineConfig
 from goalnet_data.sources.mcap.build_source import McapSource
-from goalnet_data.sources.mcap.writer import write_world_mcap
+from goalnet_data.sources.synthetic.mcap_writer import write_world_mcap
 from goalnet_data.sources.nuscenes.build_source import NuScenesSource
 from goalnet_data.sources.synthetic.nuscenes_writer import write_nuscenes
 from goalnet_data.sources.synthetic.world import WorldConfig

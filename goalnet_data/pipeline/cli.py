@@ -3,33 +3,21 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import logging
 import sys
 from typing import Any
 
 from goalnet_data.errors import GoalnetError
+from goalnet_data.sources import registry
 
 log = logging.getLogger(__name__)
-
-SOURCES: dict[str, str] = {
-    "nuscenes": "goalnet_data.sources.nuscenes.build_source",
-    "mcap": "goalnet_data.sources.mcap.build_source",
-}
-"""Source name -> module with ``source_from_args(args) -> SceneSource``."""
 
 
 def register(sub: Any) -> None:
     """Add the subcommands."""
     p = sub.add_parser("build", help="build a sharded dataset from a source")
-    p.add_argument("--source", required=True, choices=sorted(SOURCES), help="input format")
-    p.add_argument("--dataroot", help="nuScenes dataroot (default: the embedded sample dataset)")
-    p.add_argument("--version", default=None, help="nuScenes version, e.g. v1.0-mini (default: v1.0-mini)")
-    p.add_argument("--split", default=None, help="split to build (nuScenes: mini_train, val, train_val, ...)")
-    p.add_argument("--input", nargs="+", default=None, metavar="FILE_OR_DIR", help="MCAP files or directories")
-    p.add_argument("--map-root", default=None, help="nuScenes maps directory for nuscenes2mcap logs (MCAP)")
-    p.add_argument("--objects-topic", default=None, help="tracked-object topic (MCAP; default /markers/annotations)")
+    registry.add_source_arguments(p)  # --source and each source's options, from the source registry
     p.add_argument("--out", required=True, help="output dataset directory")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file")
@@ -66,13 +54,8 @@ def _build(args: argparse.Namespace) -> int:
     from goalnet_data.pipeline.config import load_pipeline
 
     try:
-        module = importlib.import_module(SOURCES[args.source])
-    except ModuleNotFoundError as exc:
-        if exc.name and SOURCES[args.source].startswith(exc.name):
-            return _fail(f"--source {args.source} is not available in this version of goalnet")
-        raise
-    try:
-        source = module.source_from_args(args)
+        plugin = registry.load_plugin(args.source)
+        source = plugin.create(registry.options_from_namespace(plugin, args))
         pipeline = load_pipeline(args.pipeline)
         workers = args.workers if args.workers is not None else default_workers()
         if workers < 1:

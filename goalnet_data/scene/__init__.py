@@ -1,7 +1,7 @@
 """Scene model: agent tracks, categories and the Scene record."""
 
-from goalnet_data.scene.categories import AgentCategory, category_from_nuscenes
+from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.scene import Scene
 from goalnet_data.scene.tracks import AgentTracks
 
-__all__ = ["AgentCategory", "AgentTracks", "Scene", "category_from_nuscenes"]
+__all__ = ["AgentCategory", "AgentTracks", "Scene"]

@@ -1,6 +1,9 @@
-"""Generate ``schemas/*.json`` from the schemas declared in code: ``python -m goalnet_data.shards.schema_files``.
+"""Generate the shard schema files in ``schemas/`` from code: ``python -m goalnet_data.shards.schema_files``.
 
 ``--check`` exits non-zero when the files on disk differ from what the code declares (the drift test runs it).
+This module knows only the shard schema (``shards/`` imports no source); the sources' own schema files (the MCAP
+input contract) are declared by their registry plugins, and ``python -m goalnet_data.sources.schema_files``
+writes or checks every file, the shard schema's included.
 """
 
 from __future__ import annotations
@@ -13,33 +16,31 @@ from pathlib import Path
 from typing import Any
 
 from goalnet_data.shards import schema as shard_schema
-from goalnet_data.sources.mcap import contract as mcap_contract
 
 SCHEMAS_DIR = Path(__file__).resolve().parents[2] / "schemas"
 
 GENERATORS: dict[str, Callable[[], dict[str, Any]]] = {
     "actor_sample.schema.json": shard_schema.describe,
-    "mcap_lane_map.schema.json": mcap_contract.lane_map_schema,
-    "mcap_traffic_light_states.schema.json": mcap_contract.traffic_light_states_schema,
 }
 """File name in schemas/ -> function returning its JSON content."""
 
 
-def render(name: str) -> str:
+def render(name: str, generators: dict[str, Callable[[], dict[str, Any]]] | None = None) -> str:
     """The exact text of one generated file."""
-    return json.dumps(GENERATORS[name](), indent=2, sort_keys=False) + "\n"
+    return json.dumps((generators or GENERATORS)[name](), indent=2, sort_keys=False) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Write (or with --check, compare) every generated schema file."""
+def main(argv: list[str] | None = None, generators: dict[str, Callable[[], dict[str, Any]]] | None = None) -> int:
+    """Write (or with --check, compare) every generated schema file (``generators``: default :data:`GENERATORS`)."""
+    generators = generators or GENERATORS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="compare instead of writing")
     parser.add_argument("--dir", type=Path, default=SCHEMAS_DIR)
     args = parser.parse_args(argv)
     stale = []
-    for name in GENERATORS:
+    for name in generators:
         path = args.dir / name
-        text = render(name)
+        text = render(name, generators)
         if args.check:
             if not path.is_file() or path.read_text() != text:
                 stale.append(str(path))
@@ -47,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
     if stale:
-        print("stale schema files (run python -m goalnet_data.shards.schema_files): " + ", ".join(stale))
+        print("stale schema files (run python -m goalnet_data.sources.schema_files): " + ", ".join(stale))
         return 1
     return 0
 

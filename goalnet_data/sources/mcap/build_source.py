@@ -16,7 +16,6 @@ usable, :meth:`McapSource.from_inputs` raises that message instead of building a
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import logging
 import math
@@ -33,6 +32,7 @@ from goalnet_data.sources.mcap.lanemap import locate_nuscenes_map, resolve_map
 from goalnet_data.sources.mcap.probe import LogProbe, Role, channel_role, probe_log
 from goalnet_data.sources.mcap.reader import TimeWindow, objects_time_range, read_log
 from goalnet_data.sources.mcap.tracks import TrackConfig, build_tracks
+from goalnet_data.sources.registry import input_fingerprint
 
 logger = logging.getLogger(__name__)
 
@@ -226,7 +226,17 @@ class McapSource:
             ),
             "inputs": [{"name": e.name, "sha256": e.sha256, "bytes": e.bytes} for e in self.entries],
             "map_files": self._map_files(),
+            "inputs_sha256": input_fingerprint(self.input_files()),
         }
+
+    def input_files(self) -> list[tuple[str, Path]]:
+        """``(name, path)`` of every input log and of the nuScenes map files the logs without a lane map use."""
+        out = [(f"{e.name}.mcap", Path(e.path)) for e in self.entries]
+        for location in self._map_files():
+            entry = next(e for e in self.entries if e.probe is not None)
+            root = locate_nuscenes_map(entry.path, location, self.config.map_root, "")
+            out.append((f"maps/expansion/{location}.json", root / "maps" / "expansion" / f"{location}.json"))
+        return out
 
     def _map_files(self) -> dict[str, str]:
         """sha256 of the nuScenes map expansion files the logs without a lane map use (location -> hash)."""
@@ -309,19 +319,20 @@ class McapSource:
         return SourceScene(scene, sample_ids, targets, cfg.split, report)
 
 
-def source_from_args(args: argparse.Namespace) -> McapSource:
+def source_from_options(
+    inputs: Sequence[str] | None, objects_topic: str | None, map_root: str | None, split: str | None
+) -> McapSource:
     """The source for ``goalnet-data build --source mcap --input ... [--map-root DIR] [--objects-topic T]``.
 
     Raises:
         ValueError: no ``--input``, or inputs that do not exist.
         SourceFormatError: no input log is usable.
     """
-    inputs = getattr(args, "input", None)
     if not inputs:
         raise ValueError("--source mcap needs --input FILE_OR_DIR ...")
     config = McapConfig(
-        objects_topic=getattr(args, "objects_topic", None) or C.DEFAULT_OBJECTS_TOPIC,
-        map_root=getattr(args, "map_root", None),
-        split=getattr(args, "split", None) or "train",
+        objects_topic=objects_topic or C.DEFAULT_OBJECTS_TOPIC,
+        map_root=map_root,
+        split=split or "train",
     )
     return McapSource.from_inputs(inputs, config)

@@ -32,11 +32,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from goalnet_data.scene.categories import AgentCategory, category_from_nuscenes
+from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.tracks import AgentTracks
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.collect import Snapshots, Transforms
 from goalnet_data.sources.mcap.transforms import FrameTree, to_world, yaw_from_quaternion
+from goalnet_data.sources.nuscenes.categories import category_from_nuscenes
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]

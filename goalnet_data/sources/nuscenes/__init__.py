@@ -2,8 +2,9 @@
 
 Supported:
 
-- versions ``v1.0-mini``, ``v1.0-trainval``, ``v1.0-test`` (no annotations: ``has_annotations`` is False and
-  pasts, futures and prediction tokens raise :class:`AnnotationsUnavailableError`); any other version raises.
+- versions: any tables folder of the dataroot (``v1.0-mini``, ``v1.0-trainval``, ``v1.0-test``, ``v1.01-train``,
+  ...; :mod:`.versions`); without annotations (v1.0-test) ``has_annotations`` is False and pasts, futures and
+  prediction tokens raise :class:`AnnotationsUnavailableError`.
 - tables: scene, sample, sample_annotation, instance, category, attribute, log, map (required); sample_data,
   calibrated_sensor, sensor, ego_pose (optional: without sample_data records there is no ego track).
   ``sample_annotation`` is streamed (:mod:`.jsonstream`): 399 MiB peak for a 992 MB file of 1.6 M records.

@@ -5,7 +5,11 @@ whose rows are every dynamic vehicle (App. B.1: vehicles, not the ego, not parke
 prediction challenge split written ``prediction:<name>`` (``prediction:train``, ``prediction:train_val``,
 ``prediction:val``, ``prediction:mini_train``, ``prediction:mini_val``; ``train_val`` alone also means the
 prediction split, the only split of that name), whose rows are exactly the split's ``<instance>_<sample>`` tokens.
-No ``--split``: every scene of the version.
+No ``--split``: every scene of the version. A prediction split applies to the scenes the split file
+(``maps/prediction/prediction_scenes.json``) lists that the version contains, whatever the version is called; a
+split that covers none of them is an error.
+
+``--version`` is any tables folder of the dataroot (:mod:`.versions`); without it, the dataroot's only one.
 
 Without ``--dataroot`` the embedded sample dataset (generated, a few scenes, shipped in the package) is used and
 logged as such. ``v1.0-test`` has no annotations: building it is refused with a clear message.
@@ -13,9 +17,7 @@ logged as such. ``v1.0-test`` has no annotations: building it is refused with a 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import hashlib
 import logging
 from importlib import resources
 from pathlib import Path
@@ -25,9 +27,10 @@ import numpy as np
 
 from goalnet_data.errors import GoalnetError
 from goalnet_data.pipeline.source import SourceScene, default_targets
-from goalnet_data.shards.io import sha256_file
 from goalnet_data.sources.nuscenes.reader import NuScenesReader
-from goalnet_data.sources.nuscenes.splits import PREDICTION_SPLITS, SCENE_SPLITS
+from goalnet_data.sources.nuscenes.splits import PREDICTION_SCENES, PREDICTION_SPLITS, SCENE_SPLITS
+from goalnet_data.sources.nuscenes.versions import resolve_version
+from goalnet_data.sources.registry import input_fingerprint
 
 log = logging.getLogger(__name__)
 
@@ -45,13 +48,13 @@ class NuScenesSource:
 
     Attributes:
         dataroot: the dataroot.
-        version: the version folder.
+        version: the tables folder; None: the dataroot's only one.
         split: None (all scenes), a plain scene split, or ``prediction:<name>``.
         embedded: the dataroot is the embedded sample dataset.
     """
 
     dataroot: Path
-    version: str = "v1.0-mini"
+    version: str | None = None
     split: str | None = None
     embedded: bool = False
     name: str = "nuscenes"
@@ -59,6 +62,7 @@ class NuScenesSource:
     def __post_init__(self) -> None:
         """Read and index the tables; check the split."""
         self.dataroot = Path(self.dataroot)
+        self.version = resolve_version(self.dataroot, self.version)
         if self.split == "train_val":
             self.split = PREDICTION_PREFIX + "train_val"
         if self.split is not None:
@@ -83,6 +87,12 @@ class NuScenesSource:
         if self.split is not None and self.split.startswith(PREDICTION_PREFIX):
             tokens = self._reader.prediction_tokens(self.split[len(PREDICTION_PREFIX) :])
             self._pairs = {name: set(pairs) for name, pairs in tokens.items()}
+            if not self._pairs:
+                raise GoalnetError(
+                    f"{self.dataroot / PREDICTION_SCENES}: prediction split {self.split[len(PREDICTION_PREFIX) :]!r} "
+                    f"covers no scene of {self.version} ({len(self._reader.scenes())} scenes); use a scene split "
+                    "or no --split"
+                )
 
     @property
     def reader(self) -> NuScenesReader:
@@ -99,27 +109,28 @@ class NuScenesSource:
         """Scene tokens, in scene-table order (prediction splits: the devkit's order)."""
         return [info.token for info in self._infos()]
 
-    def describe(self) -> dict[str, Any]:
-        """Source, version, split, dataroot and the sha256 of every input file."""
-        vdir = self.dataroot / self.version
+    def input_files(self) -> list[tuple[str, Path]]:
+        """``(name relative to the dataroot, path)`` of every file the build reads: tables, maps, split file."""
+        vdir = self.dataroot / self.version  # type: ignore[operator]
         files = sorted(vdir.glob("*.json"))
         maps = sorted({info.map_name for info in self._infos()})
         files += [self.dataroot / "maps" / "expansion" / f"{m}.json" for m in maps]
-        pred = self.dataroot / "maps" / "prediction" / "prediction_scenes.json"
+        pred = self.dataroot / PREDICTION_SCENES
         if self._pairs is not None and pred.is_file():
             files.append(pred)
-        digest = hashlib.sha256()
-        for f in files:
-            digest.update(f"{f.relative_to(self.dataroot)}:{sha256_file(f)}\n".encode())
+        return [(str(f.relative_to(self.dataroot)), f) for f in files]
+
+    def describe(self) -> dict[str, Any]:
+        """Source, version, split, dataroot and the sha256 of every input file."""
         return {
             "kind": "nuscenes",
             "version": self.version,
             "split": self.split or "all",
             "dataroot": "<embedded sample dataset>" if self.embedded else str(self.dataroot),
             "scenes": len(self._infos()),
-            "maps": maps,
+            "maps": sorted({info.map_name for info in self._infos()}),
             "map_expansion": "1.3",
-            "inputs_sha256": "sha256:" + digest.hexdigest(),
+            "inputs_sha256": input_fingerprint(self.input_files()),
         }
 
     def load(self, key: str) -> SourceScene:
@@ -138,10 +149,18 @@ class NuScenesSource:
         return SourceScene(scene, ns.sample_tokens, targets, self.split or "all")
 
 
-def source_from_args(args: argparse.Namespace) -> NuScenesSource:
-    """``goalnet-data build --source nuscenes`` arguments -> source."""
-    if args.dataroot is None:
+def source_from_options(dataroot: str | None, version: str | None, split: str | None) -> NuScenesSource:
+    """The source of ``--source nuscenes [--dataroot DIR] [--version NAME] [--split S]``.
+
+    Without a dataroot, the embedded sample dataset is used and logged as such.
+    """
+    if dataroot is None:
         root = embedded_dataroot()
         log.info("no --dataroot given: using the embedded sample dataset at %s", root)
-        return NuScenesSource(root, args.version or "v1.0-mini", args.split, embedded=True)
-    return NuScenesSource(Path(args.dataroot), args.version or "v1.0-mini", args.split)
+        return NuScenesSource(root, version, split, embedded=True)
+    return NuScenesSource(Path(dataroot), version, split)
+
+
+def source_from_args(args: Any) -> NuScenesSource:
+    """Deprecated shim: an object with ``dataroot``, ``version``, ``split`` attributes -> source."""
+    return source_from_options(args.dataroot, args.version, args.split)

@@ -32,7 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
-from goalnet_data.scene import AgentCategory, AgentTracks, Scene, category_from_nuscenes
+from goalnet_data.scene import AgentCategory, AgentTracks, Scene
+from goalnet_data.sources.nuscenes.categories import category_from_nuscenes
 from goalnet_data.sources.nuscenes.ego import EgoKeyframes, load_ego_keyframes
 from goalnet_data.sources.nuscenes.jsonstream import DEFAULT_CHUNK_CHARS
 from goalnet_data.sources.nuscenes.map_expansion import DEFAULT_RESOLUTION_M, MapData, load_map_cached, map_path
@@ -230,7 +231,7 @@ class NuScenesReader:
 
     Attributes:
         dataroot: the dataroot.
-        version: ``v1.0-mini``, ``v1.0-trainval`` or ``v1.0-test``.
+        version: the tables folder (``v1.0-mini``, ``v1.0-trainval``, ``v1.0-test`` or any other name).
         tables: the loaded :class:`~goalnet_data.sources.nuscenes.tables.Tables`.
         centerline_resolution_m: resolution of the lane centerlines of :meth:`map`.
     """

@@ -29,11 +29,12 @@ from goalnet_data.errors import GoalnetError, SourceFormatError
 from goalnet_data.sources.nuscenes.annotations import AnnotationTable, load_annotations
 from goalnet_data.sources.nuscenes.jsonstream import DEFAULT_CHUNK_CHARS, iter_json_list
 from goalnet_data.sources.nuscenes.records import RecordReader, resolve_ref
+from goalnet_data.sources.nuscenes.versions import OFFICIAL_VERSIONS, version_dir
 
 logger = logging.getLogger(__name__)
 
-VERSIONS = ("v1.0-mini", "v1.0-trainval", "v1.0-test")
-"""The nuScenes versions this reader accepts."""
+VERSIONS = OFFICIAL_VERSIONS
+"""The nuScenes release names; any tables folder is accepted (:mod:`.versions`)."""
 
 REQUIRED_TABLES = ("scene", "sample", "sample_annotation", "instance", "category", "attribute", "log", "map")
 """Tables that must exist (``sample_annotation`` may be ``[]``, as in v1.0-test)."""
@@ -108,21 +109,6 @@ class Tables:
         return self.version_dir / f"{table}.json"
 
 
-def version_dir(dataroot: str | Path, version: str) -> Path:
-    """``<dataroot>/<version>``, checked.
-
-    Raises:
-        SourceFormatError: unknown version, or the folder is missing.
-    """
-    root = Path(dataroot)
-    if version not in VERSIONS:
-        raise SourceFormatError(str(root), version, "version", f"unknown nuScenes version; expected one of {VERSIONS}")
-    vdir = root / version
-    if not vdir.is_dir():
-        raise SourceFormatError(str(vdir), version, "version", "no such folder in the dataroot")
-    return vdir
-
-
 def table_file(vdir: Path, table: str) -> Path:
     """The path of a required table, which must exist."""
     path = vdir / f"{table}.json"
@@ -151,7 +137,7 @@ def load_tables(dataroot: str | Path, version: str, chunk_chars: int = DEFAULT_C
 
     Args:
         dataroot: the nuScenes dataroot.
-        version: one of :data:`VERSIONS`.
+        version: the tables folder name (any name, see :mod:`.versions`).
         chunk_chars: streaming chunk size (see :mod:`~goalnet_data.sources.nuscenes.jsonstream`).
 
     Returns:

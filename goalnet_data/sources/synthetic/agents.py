@@ -1,7 +1,7 @@
 """Agent kinds: vehicle classes with sizes and driving styles, pedestrians on sidewalks, parked vehicles.
 
 Every kind carries its nuScenes category name; the goalnet :class:`AgentCategory` follows from it through
-:func:`goalnet_data.scene.category_from_nuscenes`.
+:func:`goalnet_data.sources.nuscenes.categories.category_from_nuscenes`.
 """
 
 from __future__ import annotations

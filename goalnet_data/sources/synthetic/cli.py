@@ -4,7 +4,7 @@
                        [--version-name trainval] [--overwrite] [--stats-json FILE]
     goalnet-data synth --format mcap --out DIR [--mcap-variant goalnet|nuscenes2mcap] ...
 
-``--format mcap`` hands the same world to the MCAP writer (``goalnet_data.sources.mcap.writer.write_world_mcap``).
+``--format mcap`` hands the same world to the MCAP writer (:func:`.mcap_writer.write_world_mcap`).
 
 Bad input gives a one-line error and exit code 2: an existing non-empty ``--out`` (unless ``--overwrite``),
 a count that is not a positive integer, an unknown city style or format.
@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_mcap(args: argparse.Namespace, config: WorldConfig, progress: Any, started: float) -> int:
     try:
-        from goalnet_data.sources.mcap.writer import write_world_mcap
+        from goalnet_data.sources.synthetic.mcap_writer import write_world_mcap
     except ImportError as exc:
         return _fail(f"format mcap is not available in this installation ({exc})")
     try:

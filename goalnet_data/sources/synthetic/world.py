@@ -23,7 +23,8 @@ from numpy.typing import NDArray
 
 from goalnet_data.map.controls import LightState, StopLine, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
-from goalnet_data.scene import AgentTracks, Scene, category_from_nuscenes
+from goalnet_data.scene import AgentTracks, Scene
+from goalnet_data.sources.nuscenes.categories import category_from_nuscenes
 from goalnet_data.sources.synthetic.agents import (
     SampledVehicles,
     StaticAgents,

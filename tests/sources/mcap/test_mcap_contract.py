@@ -10,7 +10,7 @@ import pytest
 from mcap_logs import straight_lanes
 
 from goalnet_data.errors import SourceFormatError
-from goalnet_data.shards import schema_files
+from goalnet_data.sources import schema_files
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.lanemap import parse_lane_map
 from goalnet_data.sources.mcap.writer import lane_map_message

@@ -12,7 +12,7 @@ from goalnet_data.pipeline.config import PipelineConfig
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.shards.manifest import read_manifest
 from goalnet_data.sources.mcap.build_source import McapConfig, McapSource
-from goalnet_data.sources.mcap.writer import write_world_mcap
+from goalnet_data.sources.synthetic.mcap_writer import write_world_mcap
 
 synthetic_world = pytest.importorskip("goalnet_data.sources.synthetic.world")
 nuscenes_writer = pytest.importorskip("goalnet_data.sources.synthetic.nuscenes_writer")

@@ -216,7 +216,8 @@ def test_unknown_version_and_missing_version_folder(tmp_path: Path) -> None:
     make_dataroot(tmp_path)
     with pytest.raises(SourceFormatError) as info:
         NuScenesReader(tmp_path, "v2.0-mini")
-    _check(info.value, tmp_path.name, "v2.0-mini", "version", "unknown nuScenes version")
+    # any folder name is a version (issue 11); a missing one is named, with the tables folders that exist
+    _check(info.value, "v2.0-mini", "v2.0-mini", "version", "no such folder in the dataroot; tables folders here: ")
     with pytest.raises(SourceFormatError) as info:
         NuScenesReader(tmp_path, "v1.0-trainval")
     _check(info.value, "v1.0-trainval", "v1.0-trainval", "version", "no such folder")

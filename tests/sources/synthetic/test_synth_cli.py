@@ -57,7 +57,7 @@ def test_non_empty_output_needs_overwrite(tmp_path: Path, capsys: pytest.Capture
 
 
 def test_synth_mcap_hands_the_world_to_the_mcap_writer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("goalnet_data.sources.mcap.writer")
+    pytest.importorskip("goalnet_data.sources.synthetic.mcap_writer")
     out = tmp_path / "logs"
     assert main(["synth", "--format", "mcap", "--out", str(out), "--scenes", "1", "--seed", "2"]) == 0
     assert "mcap" in capsys.readouterr().out
