@@ -70,8 +70,8 @@ class OptionSpec:
     switch: bool = False
 
     def signature(self) -> tuple[Any, ...]:
-        """What two sources sharing the flag must agree on."""
-        return (self.type, self.nargs, self.choices, self.switch)
+        """What two sources sharing the flag must agree on (choices may differ: each source checks its own)."""
+        return (self.type, self.nargs, self.switch)
 
 
 def option(
@@ -144,6 +144,12 @@ class SourcePlugin(Generic[OptionsT]):
         if unknown:
             raise SourceOptionError(f"--source {self.name} has no option(s) {', '.join(unknown)}")
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in given.items()}
+        for k, v in values.items():
+            allowed = specs[k].choices
+            if allowed is not None and v not in allowed:
+                raise SourceOptionError(
+                    f"--source {self.name}: {specs[k].flag} must be one of {', '.join(allowed)}, got {v!r}"
+                )
         try:
             opts = self.options(**values)
         except (TypeError, ValueError) as exc:
@@ -218,6 +224,7 @@ def add_source_arguments(parser: argparse.ArgumentParser, plugins: Sequence[Sour
     group = parser.add_argument_group("source options (the sources that take each option are in brackets)")
     for flag, (field, spec, names) in _shared_flags(plugins).items():
         texts = {p.name: p.option_specs()[field].help for p in plugins if p.name in names}
+        choices = [c for p in plugins if p.name in names for c in (p.option_specs()[field].choices or ())]
         if len(set(texts.values())) == 1:
             text = f"[{', '.join(names)}] {next(iter(texts.values()))}"
         else:
@@ -226,7 +233,7 @@ def add_source_arguments(parser: argparse.ArgumentParser, plugins: Sequence[Sour
         if spec.switch:
             kwargs["action"] = "store_true"
         else:
-            kwargs.update(type=spec.type, metavar=spec.metavar, choices=spec.choices)
+            kwargs.update(type=spec.type, metavar=spec.metavar, choices=list(dict.fromkeys(choices)) or None)
             if spec.nargs is not None:
                 kwargs["nargs"] = spec.nargs
         group.add_argument(flag, **kwargs)
