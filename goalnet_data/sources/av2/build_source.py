@@ -91,7 +91,8 @@ def _entry(folder: Path, split: str) -> ScenarioEntry:
 
 
 def _is_scenario_folder(p: Path) -> bool:
-    return p.is_dir() and any(p.glob("scenario_*.parquet"))
+    """A folder holding either file of a scenario (the other one missing is reported when it loads)."""
+    return p.is_dir() and (any(p.glob("scenario_*.parquet")) or any(p.glob("log_map_archive_*.json")))
 
 
 def discover(dataroot: Path, split: str | None) -> list[ScenarioEntry]:

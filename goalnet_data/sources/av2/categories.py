@@ -30,10 +30,11 @@ BOX_SIZE_M: dict[AgentCategory, tuple[float, float]] = {
     AgentCategory.BUS: (11.0, 2.9),
     AgentCategory.MOTORCYCLE: (2.1, 0.8),
     AgentCategory.BICYCLE: (1.7, 0.6),
-    AgentCategory.PEDESTRIAN: (0.7, 0.7),
-    AgentCategory.OTHER: (0.5, 0.5),
+    AgentCategory.PEDESTRIAN: (0.73, 0.67),
+    AgentCategory.OTHER: (1.0, 1.0),
 }
-"""Assumed (length, width) per category."""
+"""Assumed (length, width) per category: typical nuScenes class dimensions (as the MCAP copies of AV2 use); the
+ego ``AV`` gets the CAR size."""
 
 TRACK_CATEGORIES = ("TRACK_FRAGMENT", "UNSCORED_TRACK", "SCORED_TRACK", "FOCAL_TRACK")
 """``object_category`` values 0..3 (av2 ``TrackCategory``)."""
