@@ -341,7 +341,9 @@ def parse_scenario(path: str, index: int, data: bytes, limits: ScenarioLimits | 
         "tracks_to_predict": [str(tracks.ids[a]) for a in np.flatnonzero(to_predict)],
         "objects_of_interest": [str(tracks.ids[a]) for a in np.flatnonzero(of_interest)],
         "lanes": len(lanes),
-        "lane_repairs": dataclasses.asdict(lanes.repairs),
+        "lane_repairs": {
+            k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(lanes.repairs).items()
+        },
         "stop_sign_polygons": len(stops),
         "stop_signs_without_lane": signs_without_lane,
         "crosswalks": len(crossings),
