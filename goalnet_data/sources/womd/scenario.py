@@ -228,14 +228,14 @@ def parse_scenario(path: str, index: int, data: bytes, limits: ScenarioLimits | 
     from goalnet_data.sources.womd.messages import Scenario
 
     lim = limits or ScenarioLimits()
-    ctx = _Ctx(path, f"record {index}")
+    ctx = _Ctx(path, str(index))
     try:
         msg = Scenario.FromString(data)
     except (DecodeError, RecursionError, ValueError) as exc:
         raise ctx.fail("-", f"not a Scenario message: {str(exc)[:120] or type(exc).__name__}") from None
     if not msg.scenario_id:
         raise ctx.fail("scenario_id", "missing")
-    ctx.record = f"record {index} (scenario {msg.scenario_id})"[:200]
+    ctx.record = f"{index} (scenario {msg.scenario_id})"[:200]
     n_t = len(msg.timestamps_seconds)
     if not 1 <= n_t <= lim.max_steps:
         raise ctx.fail("timestamps_seconds", f"{n_t} timestamps, expected 1..{lim.max_steps}")

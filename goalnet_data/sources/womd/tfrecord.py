@@ -55,22 +55,22 @@ def index_file(path: str | Path, max_record_bytes: int = DEFAULT_MAX_RECORD_BYTE
             k = len(out)
             head = f.read(HEADER)
             if len(head) < HEADER:
-                problem = SourceFormatError(str(p), f"record {k} at byte {pos}", "length", "truncated header")
+                problem = SourceFormatError(str(p), f"{k} (byte {pos})", "length", "truncated header")
                 break
             (length,) = struct.unpack("<Q", head[:8])
             (want,) = struct.unpack("<I", head[8:])
             if masked_crc32c(head[:8]) != want:
-                problem = SourceFormatError(str(p), f"record {k} at byte {pos}", "length crc", "CRC mismatch")
+                problem = SourceFormatError(str(p), f"{k} (byte {pos})", "length crc", "CRC mismatch")
                 break
             if length > max_record_bytes:
                 problem = SourceFormatError(
-                    str(p), f"record {k} at byte {pos}", "length", f"{length} bytes, more than {max_record_bytes}"
+                    str(p), f"{k} (byte {pos})", "length", f"{length} bytes, more than {max_record_bytes}"
                 )
                 break
             end = pos + HEADER + length + FOOTER
             if end > size:
                 problem = SourceFormatError(
-                    str(p), f"record {k} at byte {pos}", "data", f"truncated: {length} bytes announced, file ends"
+                    str(p), f"{k} (byte {pos})", "data", f"truncated: {length} bytes announced, file ends"
                 )
                 break
             out.append(RecordRef(k, pos + HEADER, length))
@@ -90,7 +90,7 @@ def read_record(path: str | Path, ref: RecordRef) -> bytes:
         f.seek(ref.offset)
         data = f.read(ref.length)
         tail = f.read(FOOTER)
-    where = f"record {ref.index} at byte {ref.offset - HEADER}"
+    where = f"{ref.index} (byte {ref.offset - HEADER})"
     if len(data) != ref.length or len(tail) != FOOTER:
         raise SourceFormatError(str(p), where, "data", "truncated (the file changed since it was indexed)")
     (want,) = struct.unpack("<I", tail)
