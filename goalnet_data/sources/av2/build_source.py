@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.geometry.transforms import wrap_angle
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.categories import AgentCategory
@@ -204,7 +205,7 @@ class Av2Source:
             timestamps_us=np.round(sc.timestamps_ns[steps] / 1000).astype(np.int64),
             x=sc.x[:, steps],
             y=sc.y[:, steps],
-            yaw=sc.heading[:, steps],
+            yaw=wrap_angle(sc.heading[:, steps]),
             length=np.repeat(size[:, :1], len(steps), axis=1),
             width=np.repeat(size[:, 1:], len(steps), axis=1),
             valid=valid,

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.geometry.transforms import wrap_angle
 from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.scene import Scene
 from goalnet_data.scene.tracks import AgentTracks
@@ -172,7 +173,7 @@ class WomdSource:
             timestamps_us=full.timestamps_us[steps],
             x=full.x[:, steps],
             y=full.y[:, steps],
-            yaw=full.yaw[:, steps],
+            yaw=wrap_angle(full.yaw[:, steps]),
             length=full.length[:, steps],
             width=full.width[:, steps],
             valid=full.valid[:, steps],
