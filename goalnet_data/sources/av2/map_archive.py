@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from goalnet_data.errors import SourceFormatError
 from goalnet_data.map.controls import StopLine, StopLineType
 from goalnet_data.map.lane_graph import LaneSpec, LaneType
+from goalnet_data.sources.checks import check_coordinates, check_index_size
 
 CENTERLINE_POINTS = 10
 """av2-api ``NUM_CENTERLINE_INTERP_PTS``."""
@@ -43,6 +44,7 @@ def _points(path: str, record: str, field: str, value: Any, min_points: int = 1)
             if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
                 raise SourceFormatError(path, record, f"{field}[{k}].{axis}", f"expected a finite number, got {v!r}")
             out[k, j] = v
+    check_coordinates(path, record, field, out)
     return out
 
 
@@ -128,6 +130,7 @@ def parse_lanes(path: str, data: dict[str, Any]) -> tuple[list[LaneSpec], int]:
             )
         successors = _ids(path, record, "successors", rec.get("successors"))
         specs.append(LaneSpec(lane_id, center, successors, inter, LANE_TYPES[lane_type]))
+    check_index_size(path, "lane_segments", [s.centerline for s in specs])
     ids = [s.id for s in specs]
     if len(set(ids)) != len(ids):
         dup = next(i for i in ids if ids.count(i) > 1)

@@ -23,6 +23,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.sources.checks import MAX_ABS_COORD_M
 
 REQUIRED_COLUMNS: dict[str, str] = {
     "track_id": "text",
@@ -193,11 +194,13 @@ def read_scenario(path: str | Path, limits: ScenarioLimits | None = None) -> Av2
     xs = table.column("position_x").to_numpy().astype(np.float64)
     ys = table.column("position_y").to_numpy().astype(np.float64)
     hs = table.column("heading").to_numpy().astype(np.float64)
-    for col, arr in (("position_x", xs), ("position_y", ys), ("heading", hs)):
-        nonfinite = np.flatnonzero(~np.isfinite(arr))
-        if len(nonfinite):
-            r = int(nonfinite[0])
-            raise SourceFormatError(str(p), f"row {r} (track {tids[r]})", col, f"non-finite value {arr[r]}")
+    for col, arr, bound in (("position_x", xs, MAX_ABS_COORD_M), ("position_y", ys, MAX_ABS_COORD_M),
+                            ("heading", hs, 1e3)):  # fmt: skip
+        bad = np.flatnonzero(~(np.abs(arr) <= bound))
+        if len(bad):
+            r = int(bad[0])
+            what = "non-finite value" if not np.isfinite(arr[r]) else f"|value| beyond {bound:.0e}:"
+            raise SourceFormatError(str(p), f"row {r} (track {tids[r]})", col, f"{what} {arr[r]}")
     cats = table.column("object_category").to_numpy().astype(np.int64)
     bad = np.flatnonzero((cats < 0) | (cats > 3))
     if len(bad):

@@ -36,6 +36,7 @@ from goalnet_data.map.controls import LightState, StopLine, StopLineType, Traffi
 from goalnet_data.map.lane_graph import LaneGraph, LaneSpec, LaneType
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.tracks import AgentTracks
+from goalnet_data.sources.checks import check_coordinates, check_index_size
 
 OBJECT_CATEGORIES: dict[str, AgentCategory] = {
     "TYPE_VEHICLE": AgentCategory.CAR,
@@ -121,8 +122,7 @@ def _polyline(ctx: _Ctx, field: str, points: Any, limits: ScenarioLimits) -> NDA
     if len(points) > limits.max_points:
         raise ctx.fail(field, f"{len(points)} points, more than {limits.max_points}")
     out = np.array([(p.x, p.y) for p in points], dtype=np.float64).reshape(-1, 2)
-    if not np.isfinite(out).all():
-        raise ctx.fail(field, "non-finite coordinate")
+    check_coordinates(ctx.path, ctx.record, field, out)
     return out
 
 
@@ -161,6 +161,9 @@ def _tracks(
                 continue
             vals = (st.center_x, st.center_y, st.heading, st.length, st.width)
             _finite(ctx, f"{field}.states[{t}]", *vals)
+            check_coordinates(ctx.path, ctx.record, f"{field}.states[{t}]", np.array([st.center_x, st.center_y]))
+            if abs(st.heading) > 1e3 or max(st.length, st.width) > 1e3:
+                raise ctx.fail(f"{field}.states[{t}]", f"heading {st.heading} or box {st.length} x {st.width} m absurd")
             if not (st.length > 0 and st.width > 0):
                 raise ctx.fail(f"{field}.states[{t}].length", f"box {st.length} x {st.width} m is not physical")
             valid[a, t] = True
@@ -268,6 +271,7 @@ def parse_scenario(path: str, index: int, data: bytes, limits: ScenarioLimits | 
         elif mf.HasField("stop_sign"):
             pos = mf.stop_sign.position
             _finite(ctx, f"{field}.stop_sign.position", pos.x, pos.y)
+            check_coordinates(ctx.path, ctx.record, f"{field}.stop_sign.position", np.array([pos.x, pos.y]))
             signs.append((fid, np.array([pos.x, pos.y]), [str(x) for x in mf.stop_sign.lane]))
         elif mf.HasField("crosswalk"):
             poly = _polyline(ctx, f"{field}.crosswalk.polygon", mf.crosswalk.polygon, lim)
@@ -279,6 +283,7 @@ def parse_scenario(path: str, index: int, data: bytes, limits: ScenarioLimits | 
         raise ctx.fail("map_features.id", f"lane id {dup} appears twice")
     if not specs:
         raise ctx.fail("map_features", "no lanes")
+    check_index_size(ctx.path, ctx.record, [s.centerline for s in specs])
     lanes = LaneGraph.from_specs(specs)
 
     stops: list[StopLine] = []
@@ -314,7 +319,8 @@ def parse_scenario(path: str, index: int, data: bytes, limits: ScenarioLimits | 
                 continue
             if lid not in per_lane:
                 sp = ls.stop_point
-                _finite(ctx, f"dynamic_map_states[{t}].lane_states[{j}].stop_point", sp.x, sp.y)
+                where = f"dynamic_map_states[{t}].lane_states[{j}].stop_point"
+                check_coordinates(ctx.path, ctx.record, where, np.array([sp.x, sp.y]))
                 per_lane[lid] = (np.array([sp.x, sp.y]), np.full(n_t, LightState.UNKNOWN.value, dtype=np.int8))
             per_lane[lid][1][t] = state.value
     lights = tuple(
