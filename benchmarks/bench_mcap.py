@@ -151,8 +151,8 @@ def baseline_rss() -> int:
 def world_comparison(tmp: Path, scenes: int) -> dict[str, object]:
     """nuScenes build of a synthetic world vs the MCAP build of the same world (when the writers exist)."""
     try:
-        from goalnet_data.sources.synthetic.mcap_writer import write_world_mcap  # noqa: F401
         from goalnet_data.sources.nuscenes.build_source import NuScenesSource  # noqa: F401
+        from goalnet_data.sources.synthetic.mcap_writer import write_world_mcap  # noqa: F401
         from goalnet_data.sources.synthetic.nuscenes_writer import write_nuscenes  # noqa: F401
     except ImportError as exc:
         return {"skipped": str(exc)}
