@@ -226,6 +226,7 @@ class Av2Source:
             "split": e.split,
             "city": sc.city,
             "steps_10hz": n_t,
+            "observations_10hz": int(sc.valid.sum()),
             "frames": len(steps),
             "first_frame_step": int(phase),
             "current_step": sc.current_step,

@@ -192,6 +192,7 @@ class WomdSource:
             "record": k.ref.index,
             **ws.report,
             "frames": len(steps),
+            "observations_10hz": int(full.valid.sum()),
             "target_rows": int(targets.sum()),
         }
         return SourceScene(scene, sample_ids, targets, cfg.split, report)
