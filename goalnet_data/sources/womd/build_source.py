@@ -16,6 +16,7 @@ every frame; ``predict`` = the ``tracks_to_predict`` at every frame they are val
 from __future__ import annotations
 
 import dataclasses
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,8 @@ from goalnet_data.sources.registry import input_fingerprint
 from goalnet_data.sources.womd.crc32c import implementation
 from goalnet_data.sources.womd.scenario import ScenarioLimits, parse_scenario
 from goalnet_data.sources.womd.tfrecord import DEFAULT_MAX_RECORD_BYTES, RecordRef, index_file, read_record
+
+log = logging.getLogger(__name__)
 
 SOURCE_VERSION = "1.0.0"
 TARGETS = ("all", "predict", "interest")
@@ -118,6 +121,7 @@ class WomdSource:
         names: dict[str, Path] = {}
         self.files = files
         self._keys: dict[str, _Key] = {}
+        log.info("indexing %d TFRecord file(s), CRC-32C: %s", len(files), implementation())
         for f in files:
             if f.name in names:
                 raise ValueError(f"two inputs named {f.name!r}: {names[f.name]} and {f} (keys must be unique)")
@@ -138,7 +142,10 @@ class WomdSource:
         return [(f.name, f) for f in self.files]
 
     def describe(self) -> dict[str, Any]:
-        """Kind, adapter version, config, files, records, CRC implementation and the input fingerprint."""
+        """Kind, adapter version, config, files, records and the input fingerprint.
+
+        The CRC implementation is left out: it does not change what is built, so it is not in the fingerprint.
+        """
         return {
             "kind": self.name,
             "version": SOURCE_VERSION,
@@ -146,7 +153,6 @@ class WomdSource:
             "files": [f.name for f in self.files],
             "records": sum(k.ref is not None for k in self._keys.values()),
             "framing_problems": sum(k.problem is not None for k in self._keys.values()),
-            "crc32c": implementation(),
             "inputs_sha256": input_fingerprint(self.input_files()),
         }
 
