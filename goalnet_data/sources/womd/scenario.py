@@ -36,7 +36,7 @@ from goalnet_data.map.controls import LightState, StopLine, StopLineType, Traffi
 from goalnet_data.map.lane_graph import LaneGraph, LaneSpec, LaneType
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.tracks import AgentTracks
-from goalnet_data.sources.checks import check_coordinates, check_index_size
+from goalnet_data.sources.checks import MAX_ABS_COORD_M, check_coordinates, check_index_size
 
 OBJECT_CATEGORIES: dict[str, AgentCategory] = {
     "TYPE_VEHICLE": AgentCategory.CAR,
@@ -156,19 +156,26 @@ def _tracks(
         cats[a] = OBJECT_CATEGORIES[name].value
         if len(tr.states) != n_t:
             raise ctx.fail(f"{field}.states", f"{len(tr.states)} states for {n_t} timestamps")
-        for t, st in enumerate(tr.states):
-            if not st.valid:
-                continue
-            vals = (st.center_x, st.center_y, st.heading, st.length, st.width)
-            _finite(ctx, f"{field}.states[{t}]", *vals)
-            check_coordinates(ctx.path, ctx.record, f"{field}.states[{t}]", np.array([st.center_x, st.center_y]))
-            if abs(st.heading) > 1e3 or max(st.length, st.width) > 1e3:
-                raise ctx.fail(f"{field}.states[{t}]", f"heading {st.heading} or box {st.length} x {st.width} m absurd")
-            if not (st.length > 0 and st.width > 0):
-                raise ctx.fail(f"{field}.states[{t}].length", f"box {st.length} x {st.width} m is not physical")
-            valid[a, t] = True
-            for k, v in zip(("x", "y", "yaw", "length", "width"), vals, strict=True):
-                arrays[k][a, t] = v
+        rows = np.array(
+            [(st.center_x, st.center_y, st.heading, st.length, st.width, st.valid) for st in tr.states], np.float64
+        ).reshape(n_t, 6)
+        ok = rows[:, 5] > 0
+        vals = rows[ok, :5]
+        bad = ~np.isfinite(vals).all(axis=1)
+        bad |= ~(np.abs(vals[:, :2]) <= MAX_ABS_COORD_M).all(axis=1)
+        bad |= (np.abs(vals[:, 2]) > 1e3) | (vals[:, 3:5].max(axis=1) > 1e3) | ~(vals[:, 3:5] > 0).all(axis=1)
+        if bad.any():
+            t = int(np.flatnonzero(ok)[np.argmax(bad)])
+            x, y, h, length, width = rows[t, :5]
+            where = f"{field}.states[{t}]"
+            _finite(ctx, where, x, y, h, length, width)
+            check_coordinates(ctx.path, ctx.record, where, np.array([x, y]))
+            if not (length > 0 and width > 0):
+                raise ctx.fail(f"{where}.length", f"box {length} x {width} m is not physical")
+            raise ctx.fail(where, f"heading {h} or box {length} x {width} m absurd")
+        valid[a] = ok
+        for k, name_ in enumerate(("x", "y", "yaw", "length", "width")):
+            arrays[name_][a, ok] = vals[:, k]
     if len(set(ids)) != len(ids):
         dup = next(i for i in ids if ids.count(i) > 1)
         raise ctx.fail("tracks.id", f"track id {dup} appears twice")
