@@ -216,16 +216,15 @@ def read_scenario(path: str | Path, limits: ScenarioLimits | None = None) -> Av2
         rows = np.flatnonzero(flat == dup)
         r = int(rows[1])
         raise SourceFormatError(str(p), f"row {r} (track {tids[r]})", "timestep", f"step {step[r]} appears twice")
-    track_type: list[str] = [""] * n_a
-    track_cat = np.zeros(n_a, dtype=np.int64)
-    seen = np.zeros(n_a, dtype=bool)
-    for r in range(n):
-        a = int(a_of[r])
-        if not seen[a]:
-            seen[a], track_type[a], track_cat[a] = True, types[r], cats[r]
-        elif types[r] != track_type[a] or cats[r] != track_cat[a]:
-            col = "object_type" if types[r] != track_type[a] else "object_category"
+    type_names, type_code = np.unique(np.array(types, dtype=object), return_inverse=True)
+    _, first_row = np.unique(a_of, return_index=True)  # first row of each track (tracks are numbered by it)
+    for col, codes in (("object_type", type_code), ("object_category", cats)):
+        changed = np.flatnonzero(codes != codes[first_row[a_of]])
+        if len(changed):
+            r = int(changed[0])
             raise SourceFormatError(str(p), f"row {r} (track {tids[r]})", col, "changes within the track")
+    track_type = [str(type_names[c]) for c in type_code[first_row]]
+    track_cat = cats[first_row]
     x = np.zeros((n_a, num_t))
     y = np.zeros((n_a, num_t))
     h = np.zeros((n_a, num_t))
