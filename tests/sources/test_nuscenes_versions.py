@@ -41,8 +41,8 @@ def test_several_tables_folders_need_version_and_are_listed(root: Path) -> None:
     with pytest.raises(SourceFormatError, match=re.escape(several)):
         NuScenesSource(root)
     assert NuScenesSource(root, "v1.01-train").version == "v1.01-train"
-    missing = "no such folder in the dataroot; tables folders here: v1.0-mini, v1.01-train, not-tables"
-    with pytest.raises(SourceFormatError, match=re.escape(missing.replace(", not-tables", ""))):
+    missing = "no such folder in the dataroot; tables folders here: v1.0-mini, v1.01-train"  # not-tables is none
+    with pytest.raises(SourceFormatError, match=re.escape(missing)):
         NuScenesSource(root, "v1.0-trainval")
     with pytest.raises(SourceFormatError, match=r"the folder has no scene\.json"):
         NuScenesSource(root, "not-tables")
