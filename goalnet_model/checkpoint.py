@@ -123,14 +123,18 @@ def read_meta(path: Path) -> tuple[CheckpointMeta, dict[str, Any]]:
         raise CheckpointError(f"{sidecar}: no checkpoint sidecar")
     try:
         raw: dict[str, Any] = json.loads(sidecar.read_text())
-    except json.JSONDecodeError as exc:
-        raise CheckpointError(f"{sidecar}: not valid JSON: {exc}") from None
+    except (ValueError, RecursionError) as exc:
+        raise CheckpointError(f"{sidecar}: not valid JSON: {str(exc)[:120]}") from None
+    if not isinstance(raw, dict):
+        raise CheckpointError(f"{sidecar}: not a {CHECKPOINT_FORMAT} sidecar (not a JSON object)")
     if raw.get("format") != CHECKPOINT_FORMAT or raw.get("checkpoint_version") != CHECKPOINT_VERSION:
         raise CheckpointError(
             f"{sidecar}: not a {CHECKPOINT_FORMAT} v{CHECKPOINT_VERSION} sidecar "
             f"(format {raw.get('format')!r}, version {raw.get('checkpoint_version')!r})"
         )
     schema = raw.get("schema", {})
+    if not isinstance(schema, dict):
+        raise CheckpointError(f"{sidecar}: field schema: expected an object")
     S.check_version(str(schema.get("name")), str(schema.get("version")), f"{sidecar} (checkpoint)")
     try:
         meta = CheckpointMeta(
@@ -160,9 +164,18 @@ def load_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> tup
     weights = _run_dir(path) / WEIGHTS_NAME
     if not weights.is_file():
         raise CheckpointError(f"{weights}: missing (the sidecar names it)")
-    want = raw.get("weights", {}).get("sha256")
+    weights_entry = raw.get("weights")
+    want = weights_entry.get("sha256") if isinstance(weights_entry, dict) else None
     got = _sha256(weights)
     if want != got:
         raise CheckpointError(f"{weights}: sha256 {got} does not match the sidecar's {want}")
-    state: dict[str, Any] = torch.load(weights, map_location=map_location, weights_only=True)
+    try:
+        state: dict[str, Any] = torch.load(weights, map_location=map_location, weights_only=True)
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(
+            f"{weights}: refused: not a tensors-only checkpoint (weights-only load failed: {first})"
+        ) from None
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{weights}: refused: holds a {type(state).__name__}, not a dict of state dicts")
     return meta, state

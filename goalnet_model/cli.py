@@ -21,7 +21,7 @@ import torch
 from goalnet_data.errors import GoalnetError
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_model import __version__
-from goalnet_model.checkpoint import load_checkpoint
+from goalnet_model.checkpoint import CheckpointError, load_checkpoint
 from goalnet_model.config import ModelConfig, ModelKind, TrainConfig
 from goalnet_model.evaluate import evaluate, render_predictions, write_nuscenes_submission
 from goalnet_model.loader import Selection, ShardStream, resolve_device
@@ -46,8 +46,15 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None, body: Any)
         code: int = body(args)
         return code
     except (GoalnetError, ValueError) as exc:
-        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        print(f"{parser.prog}: error: {_one_line(exc)}", file=sys.stderr)
         return 1
+    except OSError as exc:  # a file we were pointed at cannot be read or written
+        print(f"{parser.prog}: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -55,6 +62,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda (default: auto)")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--quiet", action="store_true", help="warnings only, no progress bar")
+    parser.add_argument(
+        "--no-verify",
+        action="store_true",
+        help="skip checking the shards' sizes, hashes, rows and scenes against the manifest (not recommended)",
+    )
 
 
 def train_parser() -> argparse.ArgumentParser:
@@ -112,6 +124,7 @@ def _train(args: argparse.Namespace) -> int:
             resume=args.resume,
             overwrite=args.overwrite,
             progress=not args.quiet,
+            verify=not args.no_verify,
         )
     except RunExistsError as exc:
         print(f"goalnet-train: error: {exc}", file=sys.stderr)
@@ -144,28 +157,46 @@ def eval_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_output(path: Path | None, flag: str, directory: bool) -> None:
+    if path is None:
+        return
+    if directory and path.exists() and not path.is_dir():
+        raise ValueError(f"{flag} {path}: exists and is not a directory")
+    if not directory and path.is_dir():
+        raise ValueError(f"{flag} {path}: is a directory; give a file name")
+
+
 def _eval(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
+    _check_output(args.out, "--out", directory=False)
+    _check_output(args.nuscenes_submission, "--nuscenes-submission", directory=False)
+    _check_output(args.render, "--render", directory=True)
     meta, state = load_checkpoint(args.checkpoint, map_location="cpu")
     model = build_model(meta.config.model)
     if state.get("model"):
-        model.load_state_dict(state["model"])
+        try:
+            model.load_state_dict(state["model"])
+        except (RuntimeError, KeyError, TypeError) as exc:
+            raise CheckpointError(f"{args.checkpoint}: weights do not fit the model: {_one_line(exc)[:200]}") from None
     model.to(device)
-    dataset = open_dataset(args.shards)
-    pipeline_hash = str(dataset.manifest.raw.get("pipeline", {}).get("hash", ""))
+    verify = not args.no_verify
+    dataset = open_dataset(args.shards, verify=verify)
+    dataset.verify_all()
+    pipeline_hash = dataset.manifest.pipeline.hash
     if pipeline_hash != meta.pipeline_hash:
         log.warning(
             "%s: pipeline hash %s differs from the training data's %s", args.shards, pipeline_hash, meta.pipeline_hash
         )
     bev = meta.config.model.bev if meta.config.model.kind.uses_bev else None
-    stream = ShardStream(args.shards, args.batch_size, Selection.EVAL, bev=bev)
+    stream = ShardStream(args.shards, args.batch_size, Selection.EVAL, bev=bev, verify=verify)
     summary = evaluate(model, stream, device)
     name = meta.config.model.display_name
     result = {
         "model": name,
         "checkpoint": str(args.checkpoint),
         "dataset": args.shards,
-        "schema": dataset.manifest.schema,
+        "schema": {"name": dataset.manifest.schema.name, "version": dataset.manifest.schema.version},
+        "dataset_id": dataset.manifest.dataset_id,
         "pipeline_hash": pipeline_hash,
         "trained": {"step": meta.step, "epoch": meta.epoch, "config": meta.config.to_dict()},
         "metrics": summary,
@@ -174,7 +205,9 @@ def _eval(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2, sort_keys=True))
     if args.nuscenes_submission is not None:
-        all_rows = ShardStream(args.shards, args.batch_size, Selection.ALL, bev=bev)  # every row, as the devkit wants
+        all_rows = ShardStream(
+            args.shards, args.batch_size, Selection.ALL, bev=bev, verify=verify
+        )  # every row, as the devkit wants
         n = write_nuscenes_submission(model, all_rows, device, args.nuscenes_submission)
         print(f"nuScenes submission: {n} predictions -> {args.nuscenes_submission}")
     if args.render is not None:

@@ -29,6 +29,7 @@ from typing import Any
 import torch
 
 from goalnet_data.shards.dataset import open_dataset
+from goalnet_data.shards.manifest import MANIFEST_NAME
 from goalnet_model import __version__
 from goalnet_model.checkpoint import load_checkpoint
 from goalnet_model.config import ModelConfig, ModelKind, TrainConfig
@@ -105,7 +106,7 @@ def prepare_data(exp: Experiment, work: Path) -> dict[str, Path]:
         splits = {"train": "train", "test": "val"} if city == "city1" else {"test": None}
         for role, split in splits.items():
             ds = work / f"{city}-{role}"
-            if not (ds / "manifest.json").exists():
+            if not (ds / MANIFEST_NAME).exists():
                 args = [
                     "build",
                     "--source",
@@ -125,15 +126,16 @@ def prepare_data(exp: Experiment, work: Path) -> dict[str, Path]:
 
 def dataset_summary(path: Path) -> dict[str, Any]:
     """Row counts and goal statistics from a manifest."""
-    m = open_dataset(str(path)).manifest.raw
-    st = m.get("statistics", {})
+    m = open_dataset(str(path)).manifest
+    st = m.statistics
     return {
-        "rows": m.get("rows"),
-        "scenes": sum(len(s["scenes"]) for s in m.get("shards", [])),
-        "train_eligible": st.get("train_eligible_samples"),
-        "eval_eligible": st.get("eval_eligible_samples"),
+        "rows": m.rows,
+        "scenes": len(m.scene_ids),
+        "train_eligible": m.train_eligible_rows,
+        "eval_eligible": m.eval_eligible_rows,
         "goals_per_actor": f"{st.get('goals_per_actor_mean', 0):.2f} +- {st.get('goals_per_actor_std', 0):.2f}",
-        "pipeline_hash": m.get("pipeline", {}).get("hash"),
+        "pipeline_hash": m.pipeline.hash,
+        "dataset_id": m.dataset_id,
     }
 
 

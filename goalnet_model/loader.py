@@ -6,13 +6,15 @@ Arrow compute, shuffles within a buffer of record batches and converts whole sli
 :func:`~goalnet_model.batch.batch_from_arrow`. The split is by whole shards when there are at least as many
 shards as readers, else by record batch. Schema versions are checked when the dataset is opened and on every
 shard (``goalnet_data.shards``): another major version is a :class:`~goalnet_data.errors.SchemaVersionError`
-naming both versions.
+naming both versions. With ``verify`` (the default) the whole dataset is checked against its manifest when the
+stream is created (sizes, hashes, rows, record batches, scenes, statistics; see
+:mod:`goalnet_data.shards.verify`), before any row is used. The row selections are App. B.1's, defined once in
+:mod:`goalnet_data.shards.selection`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import zlib
 from collections.abc import Iterator
 
@@ -24,29 +26,22 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from goalnet_data.shards.dataset import ShardDataset, open_dataset
+from goalnet_data.shards.selection import MIN_EVAL_DISPLACEMENT_M, SELECTION_COLUMNS, Selection, selection_mask
 from goalnet_model.batch import Batch, batch_from_arrow
 from goalnet_model.config import BevConfig
 
-MIN_EVAL_DISPLACEMENT_M = 1.0
-"""App. B.1: evaluation drops actors that move less than 1 m over the 6 s horizon."""
-
-
-class Selection(enum.Enum):
-    """Which rows a loader yields (App. B.1)."""
-
-    TRAIN = "train"  # not parked, full 6 s future
-    EVAL = "eval"  # additionally moving at least MIN_EVAL_DISPLACEMENT_M
-    ALL = "all"  # every row (predictions for a submission)
-
-
-def selection_mask(table: pa.Table | pa.RecordBatch, selection: Selection) -> pa.Array:
-    """Boolean mask of the rows a selection keeps."""
-    if selection is Selection.ALL:
-        return pa.array(np.ones(table.num_rows, dtype=bool))
-    keep = pc.and_(pc.and_(table.column("has_full_future"), pc.invert(table.column("is_parked"))), table["label_valid"])
-    if selection is Selection.EVAL:
-        keep = pc.and_(keep, pc.greater_equal(table.column("future_displacement_m"), MIN_EVAL_DISPLACEMENT_M))
-    return keep
+__all__ = [
+    "MIN_EVAL_DISPLACEMENT_M",
+    "SceneFilter",
+    "Selection",
+    "ShardStream",
+    "count_rows",
+    "holdout_scenes",
+    "make_loader",
+    "reader_slot",
+    "resolve_device",
+    "selection_mask",
+]
 
 
 def holdout_scenes(dataset: ShardDataset, fraction: float) -> frozenset[str]:
@@ -80,6 +75,37 @@ class SceneFilter:
         return inside if self.keep_listed else pc.invert(inside)
 
 
+def count_rows(dataset: ShardDataset, selection: Selection, scene_filter: SceneFilter | None = None) -> int:
+    """Rows a stream with this selection and filter yields in one epoch (reads only the selection columns).
+
+    With no scene filter this equals the manifest's verified ``train_eligible_rows`` / ``eval_eligible_rows``.
+    """
+    scene_filter = scene_filter or SceneFilter()
+    if not scene_filter.scenes and selection is Selection.TRAIN:
+        return dataset.manifest.train_eligible_rows
+    if not scene_filter.scenes and selection is Selection.EVAL:
+        return dataset.manifest.eval_eligible_rows
+    total = 0
+    names = ("scene_id", *SELECTION_COLUMNS)
+    for i, shard in enumerate(dataset.shards):
+        if not scene_filter.wants_shard(shard.scenes):
+            continue
+        reader = dataset.open_shard(i)
+        fields = [reader.schema.names.index(n) for n in names]
+        small = pa.ipc.open_file(
+            dataset.location.filesystem.open_input_file(dataset.shard_path(shard)),
+            options=pa.ipc.IpcReadOptions(included_fields=fields),
+        )
+        for b in range(small.num_record_batches):
+            rb = dataset.get_batch(small, i, b)
+            keep = selection_mask(rb, selection)
+            scene_keep = scene_filter.mask(rb)
+            if scene_keep is not None:
+                keep = pc.and_(keep, scene_keep)
+            total += int(pc.sum(keep).as_py() or 0)
+    return total
+
+
 def reader_slot() -> tuple[int, int]:
     """(this reader's index, number of readers) over DDP ranks x DataLoader workers."""
     rank, world = 0, 1
@@ -106,6 +132,10 @@ class ShardStream(IterableDataset[Batch]):
         cache_bytes: keep up to this many bytes of decoded, filtered record batches in memory per reader, so
             later epochs skip reading and decompressing (0: off). Workers keep their cache across epochs only
             with persistent workers (:func:`make_loader` makes them persistent).
+        verify: check the dataset against its manifest now (see the module docstring); False is the opt-out.
+
+    Raises:
+        DatasetIntegrityError: with ``verify``, a shard or the manifest does not match.
     """
 
     def __init__(
@@ -120,12 +150,14 @@ class ShardStream(IterableDataset[Batch]):
         shuffle_buffer: int = 8,
         drop_last: bool = False,
         cache_bytes: int = 0,
+        verify: bool = True,
     ) -> None:
         super().__init__()
         if batch_size < 1:
             raise ValueError(f"ShardStream: batch_size must be >= 1, got {batch_size}")
         self.uri = uri
-        self.dataset = open_dataset(uri)  # checks the manifest's schema version now, in the parent
+        self.dataset = open_dataset(uri, verify=verify)  # checks the manifest's schema version now, in the parent
+        self.dataset.verify_all()  # and every shard, before a row is used (hashed once per process)
         self.batch_size = batch_size
         self.selection = selection
         self.shuffle = shuffle
@@ -184,7 +216,7 @@ class ShardStream(IterableDataset[Batch]):
                     continue
                 if shard not in readers_open:
                     readers_open[shard] = self.dataset.open_shard(shard)
-                rb = readers_open[shard].get_batch(b)
+                rb = self.dataset.get_batch(readers_open[shard], shard, b)
                 keep = selection_mask(rb, self.selection)
                 scene_keep = self.scene_filter.mask(rb)
                 if scene_keep is not None:

@@ -33,7 +33,15 @@ from goalnet_model.batch import Batch
 from goalnet_model.checkpoint import CheckpointMeta, load_checkpoint, save_checkpoint
 from goalnet_model.config import ModelKind, TrainConfig
 from goalnet_model.evaluate import evaluate
-from goalnet_model.loader import SceneFilter, Selection, ShardStream, holdout_scenes, make_loader, resolve_device
+from goalnet_model.loader import (
+    SceneFilter,
+    Selection,
+    ShardStream,
+    count_rows,
+    holdout_scenes,
+    make_loader,
+    resolve_device,
+)
 from goalnet_model.models import build_model
 from goalnet_model.predictor import Predictor
 from goalnet_model.progress import ProgressBar
@@ -44,6 +52,14 @@ log = logging.getLogger(__name__)
 
 class RunExistsError(GoalnetError):
     """The run directory already holds a checkpoint and neither resume nor overwrite was asked for."""
+
+
+class EmptyTrainingSetError(GoalnetError):
+    """The training selection (App. B.1) keeps no row of the dataset."""
+
+
+class NonFiniteLossError(GoalnetError):
+    """The training loss became NaN or infinite; training stops at that step."""
 
 
 class _LossStep(nn.Module):
@@ -91,12 +107,19 @@ def train(
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = True,
+    verify: bool = True,
 ) -> dict[str, Any]:
     """Train one model; returns the final checkpoint's metrics.
 
+    The datasets are verified against their manifests and the training rows counted before anything in
+    ``run_dir`` is created or removed.
+
     Raises:
-        RunExistsError: ``run_dir`` has a checkpoint and neither ``resume`` nor ``overwrite``.
+        RunExistsError: ``run_dir`` has a checkpoint and neither ``resume`` nor ``overwrite``, or is a file.
         SchemaVersionError: the dataset or the resumed checkpoint has an unsupported schema major version.
+        DatasetIntegrityError: with ``verify``, a shard or manifest does not match.
+        EmptyTrainingSetError: no row passes the training selection.
+        NonFiniteLossError: the loss became NaN or infinite (the message names the step).
     """
     # --- distributed (torchrun) and device
     distributed = "RANK" in os.environ and int(os.environ.get("WORLD_SIZE", "1")) > 1
@@ -108,8 +131,23 @@ def train(
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
 
-    # --- resume or start fresh
+    # --- data, verified and counted before anything is created or removed
     run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise RunExistsError(f"{run_dir}: exists and is not a directory; --out must be a run directory")
+    dataset = open_dataset(shards, verify=verify)
+    dataset.verify_all()
+    if val_shards:
+        open_dataset(val_shards, verify=verify).verify_all()
+    held = frozenset() if val_shards else holdout_scenes(dataset, cfg.val_fraction)
+    train_rows = count_rows(dataset, Selection.TRAIN, SceneFilter(held, keep_listed=False))
+    if train_rows == 0:
+        raise EmptyTrainingSetError(
+            f"{shards}: no training rows ({dataset.manifest.rows} rows, none both unparked with a full 6 s future "
+            f"and valid labels outside the validation scenes); nothing was trained or written"
+        )
+
+    # --- resume or start fresh
     state: dict[str, Any] | None = None
     step, epoch = 0, 0
     if (run_dir / "checkpoint.json").exists():
@@ -129,14 +167,12 @@ def train(
     torch.manual_seed(cfg.seed + step)
 
     # --- data
-    dataset = open_dataset(shards)
-    pipeline_hash = str(dataset.manifest.raw.get("pipeline", {}).get("hash", ""))
+    pipeline_hash = dataset.manifest.pipeline.hash
     if state is not None and pipeline_hash != meta.pipeline_hash:
         raise GoalnetError(
             f"{shards}: pipeline hash {pipeline_hash} differs from the checkpoint's {meta.pipeline_hash}; "
             "resume on the data it was trained on"
         )
-    held = frozenset() if val_shards else holdout_scenes(dataset, cfg.val_fraction)
     bev = cfg.model.bev if cfg.model.kind.uses_bev else None
     train_stream = ShardStream(
         shards,
@@ -149,6 +185,7 @@ def train(
         shuffle_buffer=cfg.shuffle_buffer,
         drop_last=distributed,
         cache_bytes=cfg.cache_mb << 20,
+        verify=verify,
     )
     val_stream: ShardStream | None = None
     if val_shards or held:
@@ -158,13 +195,15 @@ def train(
             Selection.EVAL,
             bev=bev,
             scene_filter=SceneFilter(held, keep_listed=True),
+            verify=verify,
         )
 
     # --- model (anchors / trajectory sets come from the training futures)
     trajectory_set: Tensor | None = None
     if state is None and cfg.model.kind in (ModelKind.MULTIPATH, ModelKind.COVERNET):
         futures = training_futures(
-            ShardStream(shards, 4096, Selection.TRAIN, scene_filter=train_stream.scene_filter), cfg.anchor_samples
+            ShardStream(shards, 4096, Selection.TRAIN, scene_filter=train_stream.scene_filter, verify=verify),
+            cfg.anchor_samples,
         )
         if cfg.model.kind is ModelKind.MULTIPATH:
             sets = kmeans_anchors(futures, cfg.model.num_anchors, seed=cfg.seed)
@@ -194,8 +233,8 @@ def train(
             return
         meta_out = CheckpointMeta(
             config=cfg,
-            schema_name=str(dataset.manifest.schema.get("name")),
-            schema_version=str(dataset.manifest.schema.get("version")),
+            schema_name=dataset.manifest.schema.name,
+            schema_version=dataset.manifest.schema.version,
             pipeline_hash=pipeline_hash,
             dataset=shards,
             step=step,
@@ -223,11 +262,7 @@ def train(
         checkpoint(metrics)
         return metrics
     assert optimizer is not None  # trainable models always have one (type narrowing, not input checking)
-    stats = dataset.manifest.raw.get("statistics", {})
-    rows_per_epoch = int(stats.get("train_eligible_samples", dataset.manifest.rows))
-    steps_per_epoch = max(
-        1, math.ceil(rows_per_epoch * (1.0 - len(held) / max(1, _scene_count(dataset))) / cfg.batch_size)
-    )
+    steps_per_epoch = max(1, math.ceil(train_rows / cfg.batch_size))  # the App. B.1 count, hold-out excluded
     total_steps = cfg.max_steps or cfg.epochs * steps_per_epoch
 
     def learning_rate(at_step: int) -> float:
@@ -247,6 +282,11 @@ def train(
             for group in optimizer.param_groups:  # a function of the step, so resuming needs no scheduler state
                 group["lr"] = learning_rate(step)
             loss = step_module(batch.to(device))
+            if not bool(torch.isfinite(loss.detach()).all()):
+                raise NonFiniteLossError(
+                    f"{shards}: step {step + 1} (epoch {epoch + 1}): the loss is {float(loss.detach())}; training "
+                    "stopped (the last checkpoint, if any, is kept)"
+                )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.grad_clip > 0:
@@ -277,7 +317,3 @@ def train(
     if distributed:
         dist.barrier()
     return metrics
-
-
-def _scene_count(dataset: Any) -> int:
-    return len({s for shard in dataset.shards for s in shard.scenes})

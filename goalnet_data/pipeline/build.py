@@ -1,28 +1,30 @@
 """The build: scenes -> per-actor features -> shards -> manifest.
 
 Scenes are processed in a process pool (``workers``); results come back in scene order and are grouped into
-shards sequentially, so the shards are byte-identical for any worker count. Each shard is written atomically,
-followed by a sidecar JSON (rows, hash, scenes, skipped inputs, statistics); the manifest is written last.
+shards sequentially, so the shards are byte-identical for any worker count. Writing is
+:class:`~goalnet_data.shards.writer.DatasetWriter`'s: each shard atomically, then its sidecar in ``_build/``,
+the dataset card, and the manifest last. A lock (``_build/lock``, fcntl) keeps a second build out of the same
+``out_dir``; a lock left by a killed build is taken over.
 
 Re-running a build:
 
 - same build fingerprint and a manifest present: nothing to do;
-- same fingerprint, no manifest (a crashed build): shards whose sidecar and hash check out are kept and the build
-  resumes after the last of them;
+- same fingerprint, no manifest (a crashed build, a full disk): shards whose sidecar and hash check out are kept
+  and the build resumes after the last of them;
 - another fingerprint: refused unless ``overwrite``; then the old manifest is removed first (the dataset stops
-  existing), then its shards, then the build starts over.
+  existing), then the files the old build recorded as its own, then the build starts over.
+
+Files the build did not write (not in its journal or the old manifest's ``files``) are never deleted or
+overwritten: when any is where the build writes, it is refused, ``overwrite`` or not. A build of 0 rows is an
+error unless ``allow_empty``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
 import multiprocessing
 import os
 import platform
-import re
-import shutil
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -43,17 +45,19 @@ from goalnet_data.pipeline.source import SceneSource, SourceScene
 from goalnet_data.pipeline.stats import BuildStats
 from goalnet_data.raster import SceneControls
 from goalnet_data.shards import schema as S
-from goalnet_data.shards.io import ShardFileWriter, atomic_write_json, sha256_file
-from goalnet_data.shards.manifest import MANIFEST_FORMAT, MANIFEST_NAME, MANIFEST_VERSION, read_manifest
+from goalnet_data.shards.manifest import MANIFEST_NAME, Manifest, ManifestError, read_manifest
+from goalnet_data.shards.ownership import BuildLock, owned, refuse_foreign, remove_owned
+from goalnet_data.shards.writer import DatasetWriteError, DatasetWriter, OpenShard, shard_rel, sidecar_rel
 
 log = logging.getLogger(__name__)
 
-SHARD_DIR = "shards"
-_OURS = re.compile(r"^(shard-\d{5}\.(arrow|json)|\.shard-\d{5}\.(arrow|json)\..*\.tmp)$")
-
 
 class BuildRefusedError(GoalnetError):
-    """The output directory holds another build and overwriting was not asked for."""
+    """The output directory holds another build and overwriting was not asked for, or is not a directory."""
+
+
+class EmptyDatasetError(GoalnetError):
+    """The build produced no rows (``allow_empty`` accepts that)."""
 
 
 @dataclass(frozen=True)
@@ -148,91 +152,31 @@ def _results(keys: list[str], source: SceneSource, pipeline: PipelineConfig, wor
 # --- parent side ------------------------------------------------------------------------------------------
 
 
-class _OpenShard:
-    """The shard being filled: its streaming file and what its sidecar will record."""
-
-    def __init__(self, out: Path, index: int, batch_rows: int, zstd_level: int) -> None:
-        self.out = out
-        self.rel = f"{SHARD_DIR}/shard-{index:05d}.arrow"
-        self.sidecar = out / SHARD_DIR / f"shard-{index:05d}.json"
-        self.writer = ShardFileWriter(out / self.rel, S.arrow_schema(), batch_rows, zstd_level)
-        self.scenes: list[str] = []
-        self.covered: list[str] = []
-        self.skipped: list[dict[str, str]] = []
-        self.reports: dict[str, Any] = {}
-        self.stats = BuildStats()
-
-    @property
-    def rows(self) -> int:
-        return self.writer.rows
-
-    def add(self, key: str, table: pa.Table, stats: BuildStats) -> None:
-        self.stats.merge(stats)
-        if table.num_rows:
-            self.writer.add(table)
-            self.scenes.append(key)
-
-    def publish(self, fingerprint: str) -> dict[str, Any]:
-        """Close the shard file, then write its sidecar (both atomically); returns the sidecar content."""
-        size = self.writer.close()
-        meta = {
-            "path": self.rel,
-            "rows": self.rows,
-            "bytes": size,
-            "sha256": sha256_file(self.out / self.rel),
-            "record_batches": self.writer.batches,
-            "scenes": self.scenes,
-            "covered": self.covered,
-            "skipped": self.skipped,
-            "statistics": self.stats.to_dict(),
-            "reports": self.reports,
-            "build_fingerprint": fingerprint,
-        }
-        atomic_write_json(self.sidecar, meta)
-        return meta
-
-    def abort(self) -> None:
-        self.writer.abort()
-
-
 def build_fingerprint(description: dict[str, Any], pipeline: PipelineConfig) -> str:
     """sha256 over the schema fingerprint, pipeline hash, source description and code version."""
-    body = {
-        "schema": S.fingerprint(),
-        "pipeline": pipeline.config_hash(),
-        "source": description,
-        "code": goalnet_data.__version__,
-    }
-    return "sha256:" + hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return Manifest.compute_build_fingerprint(
+        S.fingerprint(), pipeline.config_hash(), description, goalnet_data.__version__
+    )
 
 
-def _resumable_shards(out: Path, fingerprint: str) -> list[dict[str, Any]]:
-    """Sidecars of an unfinished build with this fingerprint whose shards check out, in order (a prefix)."""
-    kept: list[dict[str, Any]] = []
-    shard_dir = out / SHARD_DIR
-    index = 0
-    while True:
-        side = shard_dir / f"shard-{index:05d}.json"
-        if not side.is_file():
-            break
-        try:
-            meta = json.loads(side.read_text())
-        except json.JSONDecodeError:
-            break
-        shard = out / meta.get("path", "")
-        if meta.get("build_fingerprint") != fingerprint or not shard.is_file():
-            break
-        if shard.stat().st_size != meta.get("bytes") or sha256_file(shard) != meta.get("sha256"):
-            break
-        kept.append(meta)
-        index += 1
-    return kept
+def _result(out: Path, m: Manifest, up_to_date: bool, seconds: float, resumed: int) -> BuildResult:
+    skipped = [s.to_dict() for s in m.skipped]
+    return BuildResult(
+        out, m.build_fingerprint, up_to_date, m.rows, len(m.shards), skipped, dict(m.statistics), seconds, resumed
+    )
 
 
-def _clear(out: Path) -> None:
-    manifest = out / MANIFEST_NAME
-    manifest.unlink(missing_ok=True)  # first: the dataset stops existing before anything else goes
-    shutil.rmtree(out / SHARD_DIR, ignore_errors=True)
+def _empty_reasons(skipped: list[dict[str, str]], inputs: int) -> str:
+    if not inputs:
+        return "the source has no inputs"
+    counts: dict[str, int] = {}
+    for s in skipped:
+        reason = s["reason"].split(": ", 1)[-1][:100]
+        counts[reason] = counts.get(reason, 0) + 1
+    if not counts:
+        return f"none of the {inputs} input(s) has a target actor"
+    top = sorted(counts.items(), key=lambda kv: -kv[1])[:3]
+    return f"{len(skipped)} of {inputs} input(s) skipped: " + "; ".join(f"{n} x {r}" for r, n in top)
 
 
 def build_dataset(
@@ -243,6 +187,7 @@ def build_dataset(
     overwrite: bool = False,
     strict: bool = False,
     progress: bool = False,
+    allow_empty: bool = False,
 ) -> BuildResult:
     """Build a dataset directory from ``source``.
 
@@ -251,78 +196,91 @@ def build_dataset(
         out_dir: output directory (created).
         pipeline: the pipeline config.
         workers: worker processes (1: in this process).
-        overwrite: replace a dataset built with another fingerprint.
+        overwrite: replace a dataset built with another fingerprint (only files it recorded as its own).
         strict: a broken scene stops the build instead of being skipped and recorded.
         progress: print a progress line on stderr.
+        allow_empty: write a dataset even when no row was built.
 
     Returns:
         :class:`BuildResult`.
 
     Raises:
-        BuildRefusedError: another build is in ``out_dir`` and ``overwrite`` is False.
+        BuildRefusedError: another build is in ``out_dir`` and ``overwrite`` is False, or it is not a directory.
+        BuildLockedError: another build is writing into ``out_dir``.
+        ForeignFilesError: files goalnet did not write are where the build writes.
+        EmptyDatasetError: 0 rows and not ``allow_empty``.
+        DatasetWriteError: a write failed (e.g. a full disk); the next build resumes.
         GoalnetError: a broken scene with ``strict``.
     """
     start = time.perf_counter()
+    if "://" in str(out_dir):
+        raise BuildRefusedError(f"{out_dir}: builds write to a local directory (URI outputs are not supported yet)")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise BuildRefusedError(f"{out}: exists and is not a directory; --out must be a directory")
     description = source.describe()
     fingerprint = build_fingerprint(description, pipeline)
-    manifest_path = out / MANIFEST_NAME
-    if manifest_path.is_file():
-        existing = read_manifest(out)
-        if existing.build_fingerprint == fingerprint:
-            log.info("%s is up to date (build %s)", out, fingerprint[:19])
-            stats = existing.raw.get("statistics", {})
-            return BuildResult(
-                out,
-                fingerprint,
-                True,
-                existing.rows,
-                len(existing.shards),
-                list(existing.raw.get("skipped", [])),
-                stats,
-                time.perf_counter() - start,
-                0,
-            )
-        if not overwrite:
-            raise BuildRefusedError(
-                f"{out}: holds a dataset built with another config or input (build "
-                f"{existing.build_fingerprint[:19]}, this one {fingerprint[:19]}); pass --overwrite to replace it"
-            )
-        _clear(out)
-    elif (out / SHARD_DIR).is_dir() and overwrite:
-        _clear(out)
-    if (out / SHARD_DIR).is_dir():
-        foreign = [p.name for p in (out / SHARD_DIR).iterdir() if not _OURS.match(p.name)]
-        if foreign:
-            raise BuildRefusedError(
-                f"{out / SHARD_DIR}: holds files goalnet did not write ({foreign[:3]}); choose another --out"
-            )
-    kept = _resumable_shards(out, fingerprint)
-    if (out / SHARD_DIR).is_dir():  # drop leftovers after the resumable prefix
-        keep_names = {Path(m["path"]).name for m in kept} | {f"shard-{i:05d}.json" for i in range(len(kept))}
-        for p in (out / SHARD_DIR).iterdir():
-            if p.name not in keep_names:
-                p.unlink()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with BuildLock(out):
+            return _build_locked(source, out, pipeline, description, fingerprint, workers, overwrite, strict,
+                                 progress, allow_empty, start)  # fmt: skip
+    except OSError as exc:
+        raise DatasetWriteError(
+            f"{out}: cannot write: {exc.strerror or exc} ({exc.filename or out}); nothing was published; "
+            "the next build resumes from the shards already written"
+        ) from None
+
+
+def _build_locked(
+    source: SceneSource,
+    out: Path,
+    pipeline: PipelineConfig,
+    description: dict[str, Any],
+    fingerprint: str,
+    workers: int,
+    overwrite: bool,
+    strict: bool,
+    progress: bool,
+    allow_empty: bool,
+    start: float,
+) -> BuildResult:
+    existing: Manifest | None = None
+    if (out / MANIFEST_NAME).exists():
+        try:
+            existing = read_manifest(out)
+        except ManifestError as exc:
+            if not overwrite:
+                raise BuildRefusedError(f"{exc}; pass --overwrite to replace it") from None
+    if existing is not None and existing.build_fingerprint == fingerprint:
+        log.info("%s is up to date (build %s)", out, fingerprint[:19])
+        return _result(out, existing, True, time.perf_counter() - start, 0)
+    if existing is not None and not overwrite:
+        raise BuildRefusedError(
+            f"{out}: holds a dataset built with another config or input (build "
+            f"{existing.build_fingerprint[:19]}, this one {fingerprint[:19]}); pass --overwrite to replace it"
+        )
+    mine = owned(out, existing.files if existing is not None else ())
+    refuse_foreign(out, mine)
+    writer = DatasetWriter(out, fingerprint, pipeline, description)
+    if existing is not None or overwrite:
+        remove_owned(out, mine)
+        writer.journal.clear()
+    kept = writer.resumable()
+    keep = {shard_rel(i) for i in range(len(kept))} | {sidecar_rel(i) for i in range(len(kept))}
+    remove_owned(out, mine, keep)  # leftovers of an unfinished build after its resumable prefix
+    writer.records = list(kept)
     if kept:
         log.info("resuming: %d shard(s) of an unfinished build are kept", len(kept))
-    done_keys = {k for m in kept for k in m["covered"]}
+    done_keys = {k for r in kept for k in r.covered}
     keys = source.scene_keys()
     remaining = [k for k in keys if k not in done_keys]
-    (out / SHARD_DIR).mkdir(parents=True, exist_ok=True)
-    opts = pipeline.build
-    shards: list[dict[str, Any]] = list(kept)
-    total = BuildStats()
-    skipped: list[dict[str, str]] = []
-    for m in kept:
-        total.merge(BuildStats.from_dict(m["statistics"]))
-        skipped.extend(m["skipped"])
-    reports: dict[str, Any] = {}
-    for m in kept:
-        reports.update(m.get("reports", {}))
     bar = Progress(len(keys), enabled=progress, done=len(keys) - len(remaining))
-    current = _OpenShard(out, len(shards), opts.record_batch_rows, opts.zstd_level)
+    current: OpenShard | None = None
     try:
         for key, data, counters, error, report in _results(remaining, source, pipeline, workers):
+            if current is None:
+                current = writer.open_shard()
             current.covered.append(key)
             if report is not None:
                 current.reports[key] = report
@@ -336,55 +294,27 @@ def build_dataset(
             table = _deserialize(data)
             current.add(key, table, BuildStats.from_dict(counters))
             bar.update(table.num_rows)
-            if current.rows >= opts.shard_max_rows:
-                shards.append(current.publish(fingerprint))
-                current = _OpenShard(out, len(shards), opts.record_batch_rows, opts.zstd_level)
-        trailing = None
-        if current.rows:
-            shards.append(current.publish(fingerprint))
-        else:  # only skipped scenes since the last shard: nothing to write, the manifest records them
-            current.abort()
-            trailing = current
-    except BaseException:
-        current.abort()
-        raise
-    for m in shards[len(kept) :]:
-        total.merge(BuildStats.from_dict(m["statistics"]))
-        skipped.extend(m["skipped"])
-        reports.update(m["reports"])
-    if trailing is not None:
-        total.merge(trailing.stats)
-        skipped.extend(trailing.skipped)
-        reports.update(trailing.reports)
+            if current.rows >= pipeline.build.shard_max_rows:
+                writer.publish(current)
+                current = None
+        if current is not None and current.rows:
+            writer.publish(current)
+        elif current is not None:  # only skipped scenes since the last shard: the manifest records them
+            current.writer.abort()
+            writer.trailing = current
+        current = None
+    finally:
+        if current is not None:
+            current.writer.abort()
     bar.close()
-    listed = shards
-    manifest = {
-        "format": MANIFEST_FORMAT,
-        "manifest_version": MANIFEST_VERSION,
-        "schema": {"name": S.SCHEMA_NAME, "version": S.SCHEMA_VERSION, "fingerprint": S.fingerprint()},
-        "build_fingerprint": fingerprint,
-        "pipeline": {"name": pipeline.name, "hash": pipeline.config_hash(), "config": pipeline.to_dict()},
-        "source": description,
-        "code_version": goalnet_data.__version__,
-        "created_by": {
-            "tool": f"goalnet-data {goalnet_data.__version__}",
-            "pyarrow": pa.__version__,
-            "numpy": np.__version__,
-            "python": platform.python_version(),
-        },
-        "created_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "rows": sum(m["rows"] for m in listed),
-        "shards": [{k: m[k] for k in ("path", "rows", "bytes", "sha256", "record_batches", "scenes")} for m in listed],
-        "statistics": total.summary(),
-        "skipped": skipped,
-    }
-    if reports:
-        manifest["ingest_reports"] = reports
-    atomic_write_json(manifest_path, manifest)
-    seconds = time.perf_counter() - start
-    return BuildResult(
-        out, fingerprint, False, manifest["rows"], len(listed), skipped, manifest["statistics"], seconds, len(kept)
-    )
+    if sum(r.info.rows for r in writer.records) == 0 and not allow_empty:
+        _, skipped, _ = writer.totals()
+        raise EmptyDatasetError(
+            f"{out}: the build produced 0 rows ({_empty_reasons(skipped, len(keys))}); no dataset was written "
+            "(--allow-empty writes an empty one)"
+        )
+    manifest = writer.commit()
+    return _result(out, manifest, False, time.perf_counter() - start, len(kept))
 
 
 def default_workers() -> int:

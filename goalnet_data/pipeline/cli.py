@@ -35,6 +35,7 @@ def register(sub: Any) -> None:
     p.add_argument("--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file")
     p.add_argument("--overwrite", action="store_true", help="replace a dataset built with another config")
     p.add_argument("--strict", action="store_true", help="a broken scene stops the build")
+    p.add_argument("--allow-empty", action="store_true", help="write a dataset even when no row was built")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_build)
 
@@ -42,10 +43,12 @@ def register(sub: Any) -> None:
     p.add_argument("dataset", help="dataset directory or URI")
     p.add_argument("--rows", type=int, default=5, help="rows to show")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    _no_verify(p)
     p.set_defaults(func=_inspect)
 
-    p = sub.add_parser("validate", help="recompute hashes, check schema and row counts")
+    p = sub.add_parser("validate", help="check every manifest field against the shards (hashes, rows, scenes, ...)")
     p.add_argument("dataset", help="dataset directory or URI")
+    p.add_argument("--expect-id", default=None, metavar="ID", help="fail unless the dataset id is ID")
     p.set_defaults(func=_validate)
 
     p = sub.add_parser("render", help="draw one sample like the paper's figures")
@@ -53,11 +56,20 @@ def register(sub: Any) -> None:
     p.add_argument("--sample", required=True, help="sample id (nuScenes sample token)")
     p.add_argument("--actor", default=None, help="only this actor id")
     p.add_argument("--out", required=True, help="PNG file")
+    _no_verify(p)
     p.set_defaults(func=_render)
 
 
+def _no_verify(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-verify",
+        action="store_true",
+        help="skip checking the shards' sizes, hashes, rows and scenes against the manifest (not recommended)",
+    )
+
+
 def _fail(message: str) -> int:
-    print(f"goalnet-data: error: {message}", file=sys.stderr)
+    print(f"goalnet-data: error: {' '.join(message.split())}", file=sys.stderr)
     return 1
 
 
@@ -85,9 +97,12 @@ def _build(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             strict=args.strict,
             progress=not args.no_progress and sys.stderr.isatty(),
+            allow_empty=args.allow_empty,
         )
     except (GoalnetError, ValueError) as exc:
         return _fail(str(exc))
+    except OSError as exc:
+        return _fail(f"{exc.filename or args.out}: {exc.strerror or exc}")
     st = result.statistics
     if result.up_to_date:
         print(f"{result.out_dir}: up to date ({result.rows} rows in {result.shards} shards), nothing to do")
@@ -121,42 +136,49 @@ def _inspect(args: argparse.Namespace) -> int:
     from goalnet_data.shards.dataset import open_dataset
 
     try:
-        ds = open_dataset(args.dataset)
+        ds = open_dataset(args.dataset, verify=not args.no_verify)
+        ds.verify_all()
         rows: list[dict[str, Any]] = []
         if ds.shards and args.rows > 0:
-            table = ds.open_shard(0).get_batch(0).to_pydict()
+            reader = ds.open_shard(0)
+            table = ds.get_batch(reader, 0, 0).to_pydict() if reader.num_record_batches else {"scene_id": []}
             n = min(args.rows, len(table["scene_id"]))
             rows = [{k: table[k][i] for k in (*_SHOW, "goal_followed", "target_probs")} for i in range(n)]
     except GoalnetError as exc:
         return _fail(str(exc))
-    m = ds.manifest.raw
+    except OSError as exc:
+        return _fail(f"{exc.filename or args.dataset}: {exc.strerror or exc}")
+    m = ds.manifest
     summary = {
         "dataset": args.dataset,
-        "schema": m["schema"],
-        "build_fingerprint": m.get("build_fingerprint"),
-        "pipeline": {"name": m["pipeline"]["name"], "hash": m["pipeline"]["hash"]},
-        "source": m.get("source"),
-        "code_version": m.get("code_version"),
-        "created_at": m.get("created_at"),
-        "rows": ds.manifest.rows,
-        "shards": len(ds.shards),
-        "bytes": sum(s.bytes for s in ds.shards),
-        "statistics": {k: v for k, v in m.get("statistics", {}).items() if k != "counters"},
-        "skipped": m.get("skipped", []),
+        "dataset_id": m.dataset_id,
+        "verified": ds.verify,
+        "schema": {"name": m.schema.name, "version": m.schema.version, "fingerprint": m.schema.fingerprint},
+        "build_fingerprint": m.build_fingerprint,
+        "pipeline": {"name": m.pipeline.name, "hash": m.pipeline.hash},
+        "source": dict(m.source),
+        "code_version": m.code_version,
+        "created_at": m.created_at,
+        "rows": m.rows,
+        "shards": len(m.shards),
+        "bytes": m.total_bytes,
+        "statistics": {k: v for k, v in m.statistics.items() if k != "counters"},
+        "skipped": [s.to_dict() for s in m.skipped],
         "rows_preview": rows,
     }
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True, default=str))
         return 0
     print(f"{args.dataset}")
-    print(f"  schema      {m['schema']['name']} {m['schema']['version']}")
-    print(f"  pipeline    {summary['pipeline']['name']} {summary['pipeline']['hash'][:19]}")
-    print(f"  source      {json.dumps(m.get('source'), sort_keys=True)[:200]}")
-    print(f"  rows        {summary['rows']} in {summary['shards']} shard(s), {summary['bytes'] / 1e6:.1f} MB")
+    print(f"  dataset id  {m.dataset_id}" + ("" if ds.verify else " (not verified: --no-verify)"))
+    print(f"  schema      {m.schema.name} {m.schema.version}")
+    print(f"  pipeline    {m.pipeline.name} {m.pipeline.hash[:19]}")
+    print(f"  source      {json.dumps(summary['source'], sort_keys=True)[:200]}")
+    print(f"  rows        {m.rows} in {len(m.shards)} shard(s), {m.total_bytes / 1e6:.1f} MB")
     for k, v in summary["statistics"].items():
         print(f"  {k:28s} {v}")
-    if summary["skipped"]:
-        print(f"  skipped inputs: {len(summary['skipped'])}")
+    if m.skipped:
+        print(f"  skipped inputs: {len(m.skipped)}")
     if rows:
         print("  first rows:")
         for r in rows:
@@ -167,25 +189,35 @@ def _inspect(args: argparse.Namespace) -> int:
 def _validate(args: argparse.Namespace) -> int:
     from goalnet_data.shards.validate import validate_dataset
 
-    ds, problems = validate_dataset(args.dataset)
-    if problems:
+    ds, problems = validate_dataset(args.dataset, expect_id=args.expect_id)
+    if problems or ds is None:
         for p in problems:
-            print(f"FAIL {p}")
+            print(f"FAIL {' '.join(p.split())}")
         print(f"{args.dataset}: {len(problems)} problem(s)")
         return 1
-    assert ds is not None
-    print(f"{args.dataset}: OK, {len(ds.shards)} shard(s), {ds.manifest.rows} rows, all hashes and schemas match")
+    print(
+        f"{args.dataset}: OK, dataset {ds.manifest.dataset_id}, {len(ds.shards)} shard(s), {ds.manifest.rows} rows; "
+        "every manifest field matches the shards"
+    )
     return 0
 
 
 def _render(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     import pyarrow.compute as pc
 
     from goalnet_data.render import render_rows
     from goalnet_data.shards.dataset import open_dataset
 
+    out = Path(args.out)
+    if out.is_dir():
+        return _fail(f"--out {out}: is a directory; give a PNG file name")
+    if not out.parent.is_dir():
+        return _fail(f"--out {out}: folder {out.parent} does not exist")
     try:
-        ds = open_dataset(args.dataset)
+        ds = open_dataset(args.dataset, verify=not args.no_verify)
+        ds.verify_all()
         rows: list[dict[str, Any]] = []
         for i in range(len(ds.shards)):
             t = ds.read_shard(i)
@@ -201,5 +233,7 @@ def _render(args: argparse.Namespace) -> int:
         render_rows(rows, args.out)
     except GoalnetError as exc:
         return _fail(str(exc))
+    except OSError as exc:
+        return _fail(f"{exc.filename or args.out}: {exc.strerror or exc}")
     print(f"wrote {args.out} ({len(rows)} actor(s) of sample {args.sample})")
     return 0

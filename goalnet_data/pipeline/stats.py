@@ -9,7 +9,27 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from goalnet_data.shards.selection import Selection, count_selected
 from goalnet_data.shards.tensors import ragged_to_numpy
+
+ROW_COLUMNS = ("num_goals", "goal_followed", "has_full_future", "future_displacement_m", "label_valid", "is_parked")
+"""The columns :meth:`BuildStats.add_rows` reads (a reader can recompute the row counters from these alone)."""
+
+
+ROW_COUNTERS = (
+    "rows",
+    "goals",
+    "goals_sq",
+    "zero_goal_rows",
+    "followed_rows",
+    "goal_free_target_rows",
+    "full_future_rows",
+    "moving_rows",
+    "label_valid_rows",
+    "train_selected_rows",
+    "eval_selected_rows",
+)
+"""The counters :meth:`BuildStats.add_rows` derives from the rows alone (verified against the shards on read)."""
 
 
 @dataclasses.dataclass
@@ -25,6 +45,9 @@ class BuildStats:
     full_future_rows: int = 0
     moving_rows: int = 0
     label_valid_rows: int = 0
+    train_selected_rows: int = 0
+    eval_selected_rows: int = 0
+    # not recomputable from the rows (the goal search's own counts):
     truncated_actors: int = 0
     cycle_stops: int = 0
     duplicates_removed: int = 0
@@ -48,6 +71,12 @@ class BuildStats:
         self.full_future_rows += int(full.sum())
         self.moving_rows += int((full & (disp >= 1.0)).sum())
         self.label_valid_rows += int(np.asarray(table.column("label_valid").to_numpy(zero_copy_only=False)).sum())
+        self.train_selected_rows += count_selected(table, Selection.TRAIN)
+        self.eval_selected_rows += count_selected(table, Selection.EVAL)
+
+    def row_counters(self) -> dict[str, int]:
+        """The counters :meth:`add_rows` computes (a reader can check these against the shards)."""
+        return {k: getattr(self, k) for k in ROW_COUNTERS}
 
     def merge(self, other: BuildStats) -> None:
         """Add ``other`` into this."""
@@ -76,8 +105,8 @@ class BuildStats:
             "followed_goal_share": round(self.followed_rows / n, 4),
             "goal_free_target_share": round(self.goal_free_target_rows / n, 4),
             "full_future_share": round(self.full_future_rows / n, 4),
-            "train_eligible_samples": self.full_future_rows,
-            "eval_eligible_samples": self.moving_rows,
+            "train_eligible_samples": self.train_selected_rows,
+            "eval_eligible_samples": self.eval_selected_rows,
             "label_valid_share": round(self.label_valid_rows / n, 4),
             "goal_paths_truncated_actors": self.truncated_actors,
             "goal_cycle_stops": self.cycle_stops,

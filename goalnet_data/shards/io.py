@@ -1,4 +1,8 @@
-"""Atomic file writes and content hashes."""
+"""Atomic file writes and content hashes.
+
+Files are created with the mode ``open()`` would give them (``0o666`` minus the umask), not ``mkstemp``'s
+``0o600``, so a dataset is as readable as any other file its user writes.
+"""
 
 from __future__ import annotations
 
@@ -21,11 +25,37 @@ def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
     return "sha256:" + h.hexdigest()
 
 
+def current_umask() -> int:
+    """The process umask (read without changing it where ``/proc`` allows)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # pragma: no cover - not Linux
+    os.umask(mask)
+    return mask
+
+
+def make_temp(path: Path) -> tuple[int, Path]:
+    """A temporary file beside ``path`` (``.<name>.<random>.tmp``) with the umask's mode; (fd, its path)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~current_umask())
+    except BaseException:
+        os.close(fd)
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return fd, Path(tmp)
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, fsync, then rename over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = make_temp(path)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -33,13 +63,13 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
 def atomic_write_json(path: str | Path, obj: Any) -> None:
     """Write JSON (sorted keys, 2-space indent) atomically."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n").encode())
 
 
 class ShardFileWriter:
@@ -54,10 +84,10 @@ class ShardFileWriter:
         """Open a temporary file beside ``path``."""
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        fd, tmp = make_temp(self.path)
         os.close(fd)
-        self._tmp = Path(tmp)
-        self._sink = pa.OSFile(tmp, "wb")
+        self._tmp = tmp
+        self._sink = pa.OSFile(str(tmp), "wb")
         options = pa.ipc.IpcWriteOptions(compression=pa.Codec("zstd", compression_level=zstd_level))
         self._writer = pa.ipc.new_file(self._sink, schema, options=options)
         self._schema = schema
@@ -101,9 +131,14 @@ class ShardFileWriter:
         return self.path.stat().st_size
 
     def abort(self) -> None:
-        """Drop the temporary file."""
+        """Drop the temporary file (even when closing it fails, e.g. on a full disk)."""
         try:
             self._writer.close()
+        except (pa.ArrowException, OSError):
+            pass
+        try:
             self._sink.close()
+        except (pa.ArrowException, OSError):
+            pass
         finally:
             self._tmp.unlink(missing_ok=True)

@@ -109,8 +109,9 @@ def test_crashed_build_resumes_and_gives_the_same_shards(built: Path, tmp_path: 
     (out / "manifest.json").unlink()
     last = manifest["shards"][-1]["path"]
     (out / last).unlink()
-    (out / last.replace(".arrow", ".json")).unlink()
-    (out / "shards" / ".shard-00009.arrow.123.tmp").write_bytes(b"half-written")
+    (out / last.replace("shards/", "_build/").replace(".arrow", ".json")).unlink()
+    # the killed build's temporary file of that shard (its name was journaled before the file was created)
+    (out / "shards" / f".{Path(last).name}.123.tmp").write_bytes(b"half-written")
     res = build_dataset(src, out, SMALL)
     assert res.resumed_shards == len(manifest["shards"]) - 1
     assert shard_hashes(out) == shard_hashes(built)
