@@ -1,6 +1,7 @@
 """Verify on read: every shard against its manifest entry, and the manifest against itself and the shards.
 
-Checked per shard (before any of its rows are used): the path stays inside the root, size, sha256 of the bytes,
+Checked per shard (before any of its rows are used; every shard path first, so nothing outside the root is
+ever opened): the path stays inside the root, size, sha256 of the bytes,
 schema metadata (name, major version, fingerprint, columns), record batches, rows, scene ids (in order, each
 scene's rows contiguous) and the row-derived statistics counters. Checked per manifest: total rows, no
 duplicate shard paths or scenes, the dataset id, build fingerprint and pipeline hash recompute, every shard is
@@ -219,15 +220,28 @@ def check_totals(manifest: Manifest, checks: list[ShardCheck], where: str) -> li
 
 
 def iter_problems(ds: ShardDataset) -> Iterator[str]:
-    """Every problem of a dataset, manifest first, then shard by shard, then the totals."""
+    """Every problem of a dataset: shard paths (no I/O), each shard, the manifest's own fields, the totals.
+
+    The order puts the most specific message first: a shard with a wrong hash is reported as that shard's
+    ``sha256`` rather than as the dataset id it no longer matches.
+    """
     where = ds.location.join(MANIFEST_NAME)
-    yield from check_manifest(ds.manifest, where)
+    unsafe = []
+    for i, shard in enumerate(ds.shards):
+        try:
+            shard_path(ds.location, shard, i)
+        except UnsafePathError as exc:
+            unsafe.append(str(exc))
+    yield from unsafe
     checks: list[ShardCheck] = []
     for i in range(len(ds.shards)):
+        if unsafe:
+            break
         problems, check = check_shard(ds, i)
         yield from problems
         if check is not None:
             checks.append(check)
+    yield from check_manifest(ds.manifest, where)
     if len(checks) == len(ds.shards):
         yield from check_totals(ds.manifest, checks, where)
 
