@@ -171,7 +171,8 @@ def _empty_reasons(skipped: list[dict[str, str]], inputs: int) -> str:
         return "the source has no inputs"
     counts: dict[str, int] = {}
     for s in skipped:
-        reason = s["reason"].split(": ", 1)[-1][:100]
+        text = s["reason"]
+        reason = (text[text.index("field ") :] if "field " in text else text.rsplit(": ", 1)[-1])[:100]
         counts[reason] = counts.get(reason, 0) + 1
     if not counts:
         return f"none of the {inputs} input(s) has a target actor"
