@@ -101,8 +101,7 @@ class ShardDataset:
         """One record batch, with Arrow's read errors as one-line :class:`DatasetIntegrityError`."""
         try:
             out: pa.RecordBatch = reader.get_batch(batch)
-            if not self.verify:
-                out.validate(full=True)
+            out.validate(full=True)  # cheap next to decompression; never hand out offsets that point anywhere
         except (pa.ArrowException, OSError, IndexError) as exc:
             path = self.location.join(self.shards[index].path)
             raise DatasetIntegrityError(f"{path}: record batch {batch}: cannot be read: {exc}") from None
