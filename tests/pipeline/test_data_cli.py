@@ -57,3 +57,31 @@ def test_render_png(dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture
     assert (img != 255).any()
     assert main(["render", str(dataset), "--sample", "nope", "--out", str(out)]) == 1
     assert "no row with sample_id" in capsys.readouterr().err
+
+
+def test_inspect_prints_the_dataset_id_and_validate_pins_it(dataset: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from goalnet_data.shards.manifest import read_manifest
+
+    dataset_id = read_manifest(dataset).dataset_id
+    assert main(["inspect", str(dataset)]) == 0
+    assert f"dataset id  {dataset_id}" in capsys.readouterr().out
+    assert main(["inspect", str(dataset), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["dataset_id"] == dataset_id
+    assert main(["validate", str(dataset), "--expect-id", dataset_id]) == 0
+    assert dataset_id in capsys.readouterr().out
+    assert main(["validate", str(dataset), "--expect-id", "gds-" + "0" * 32]) == 1
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_build_allow_empty_flag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from goalnet_data.sources.nuscenes import build_source
+
+    monkeypatch.setattr(build_source, "source_from_args", lambda args: ToySource(1, broken=(0,)))
+    out = tmp_path / "e"
+    assert main(["build", "--source", "nuscenes", "--out", str(out), "--workers", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "0 rows" in err and "deliberately broken" in err and len(err.strip().splitlines()) == 1
+    assert main(["build", "--source", "nuscenes", "--out", str(out), "--workers", "1", "--allow-empty"]) == 0
+    assert (out / "manifest.json").is_file()
