@@ -47,6 +47,8 @@ from goalnet_data.raster import SceneControls
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.manifest import MANIFEST_NAME, Manifest, ManifestError, read_manifest
 from goalnet_data.shards.ownership import BuildLock, owned, refuse_foreign, remove_owned
+from goalnet_data.shards.publish import default_stage, publish, remote_manifest
+from goalnet_data.shards.storage import DatasetLocation
 from goalnet_data.shards.writer import DatasetWriteError, DatasetWriter, OpenShard, shard_rel, sidecar_rel
 
 log = logging.getLogger(__name__)
@@ -64,7 +66,7 @@ class EmptyDatasetError(GoalnetError):
 class BuildResult:
     """What a build did."""
 
-    out_dir: Path
+    out_dir: Path | str  # a str for a URI output
     build_fingerprint: str
     up_to_date: bool
     rows: int
@@ -159,7 +161,7 @@ def build_fingerprint(description: dict[str, Any], pipeline: PipelineConfig) -> 
     )
 
 
-def _result(out: Path, m: Manifest, up_to_date: bool, seconds: float, resumed: int) -> BuildResult:
+def _result(out: Path | str, m: Manifest, up_to_date: bool, seconds: float, resumed: int) -> BuildResult:
     skipped = [s.to_dict() for s in m.skipped]
     return BuildResult(
         out, m.build_fingerprint, up_to_date, m.rows, len(m.shards), skipped, dict(m.statistics), seconds, resumed
@@ -189,18 +191,21 @@ def build_dataset(
     strict: bool = False,
     progress: bool = False,
     allow_empty: bool = False,
+    stage_dir: str | Path | None = None,
 ) -> BuildResult:
     """Build a dataset directory from ``source``.
 
     Args:
         source: the scene source.
-        out_dir: output directory (created).
+        out_dir: output directory (created), or a pyarrow filesystem URI (``s3://bucket/prefix``): then the build
+            is staged in ``stage_dir`` and uploaded, manifest last (:mod:`goalnet_data.shards.publish`).
         pipeline: the pipeline config.
         workers: worker processes (1: in this process).
         overwrite: replace a dataset built with another fingerprint (only files it recorded as its own).
         strict: a broken scene stops the build instead of being skipped and recorded.
         progress: print a progress line on stderr.
         allow_empty: write a dataset even when no row was built.
+        stage_dir: local staging directory for a URI ``out_dir`` (default: under the system temp directory).
 
     Returns:
         :class:`BuildResult`.
@@ -211,11 +216,13 @@ def build_dataset(
         ForeignFilesError: files goalnet did not write are where the build writes.
         EmptyDatasetError: 0 rows and not ``allow_empty``.
         DatasetWriteError: a write failed (e.g. a full disk); the next build resumes.
+        PublishError: the upload to a URI failed (nothing is visible there; run the build again).
         GoalnetError: a broken scene with ``strict``.
     """
     start = time.perf_counter()
     if "://" in str(out_dir):
-        raise BuildRefusedError(f"{out_dir}: builds write to a local directory (URI outputs are not supported yet)")
+        return _build_to_uri(source, str(out_dir), pipeline, workers, overwrite, strict, progress, allow_empty,
+                             stage_dir, start)  # fmt: skip
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise BuildRefusedError(f"{out}: exists and is not a directory; --out must be a directory")
@@ -231,6 +238,39 @@ def build_dataset(
             f"{out}: cannot write: {exc.strerror or exc} ({exc.filename or out}); nothing was published; "
             "the next build resumes from the shards already written"
         ) from None
+
+
+def _build_to_uri(
+    source: SceneSource,
+    uri: str,
+    pipeline: PipelineConfig,
+    workers: int,
+    overwrite: bool,
+    strict: bool,
+    progress: bool,
+    allow_empty: bool,
+    stage_dir: str | Path | None,
+    start: float,
+) -> BuildResult:
+    location = DatasetLocation.from_uri(uri)
+    fingerprint = build_fingerprint(source.describe(), pipeline)
+    try:
+        existing = remote_manifest(location)
+    except ManifestError as exc:
+        if not overwrite:
+            raise BuildRefusedError(f"{exc}; pass --overwrite to replace it") from None
+        existing = None
+    if existing is not None and existing.build_fingerprint == fingerprint:
+        return _result(uri, existing, True, time.perf_counter() - start, 0)
+    if existing is not None and not overwrite:
+        raise BuildRefusedError(
+            f"{uri}: holds a dataset built with another config or input (build "
+            f"{existing.build_fingerprint[:19]}, this one {fingerprint[:19]}); pass --overwrite to replace it"
+        )
+    stage = Path(stage_dir) if stage_dir is not None else default_stage(uri)
+    local = build_dataset(source, stage, pipeline, workers, True, strict, progress, allow_empty)
+    manifest = publish(stage, location, overwrite)
+    return _result(uri, manifest, False, time.perf_counter() - start, local.resumed_shards)
 
 
 def _build_locked(

@@ -30,7 +30,8 @@ def register(sub: Any) -> None:
     p.add_argument("--input", nargs="+", default=None, metavar="FILE_OR_DIR", help="MCAP files or directories")
     p.add_argument("--map-root", default=None, help="nuScenes maps directory for nuscenes2mcap logs (MCAP)")
     p.add_argument("--objects-topic", default=None, help="tracked-object topic (MCAP; default /markers/annotations)")
-    p.add_argument("--out", required=True, help="output dataset directory")
+    p.add_argument("--out", required=True, help="output dataset directory or pyarrow filesystem URI (s3://bucket/prefix)")
+    p.add_argument("--stage", default=None, help="local staging directory for a URI --out (default: system temp)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file")
     p.add_argument("--overwrite", action="store_true", help="replace a dataset built with another config")
@@ -98,6 +99,7 @@ def _build(args: argparse.Namespace) -> int:
             strict=args.strict,
             progress=not args.no_progress and sys.stderr.isatty(),
             allow_empty=args.allow_empty,
+            stage_dir=args.stage,
         )
     except (GoalnetError, ValueError) as exc:
         return _fail(str(exc))
