@@ -235,7 +235,7 @@ def build_dataset(
                                  progress, allow_empty, start)  # fmt: skip
     except OSError as exc:
         raise DatasetWriteError(
-            f"{out}: cannot write: {exc.strerror or exc} ({exc.filename or out}); nothing was published; "
+            f"{out}: the build stopped: {exc.strerror or exc} ({exc.filename or out}); nothing was published; "
             "the next build resumes from the shards already written"
         ) from None
 

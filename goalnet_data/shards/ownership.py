@@ -23,7 +23,6 @@ from pathlib import Path
 from types import TracebackType
 
 from goalnet_data.errors import GoalnetError
-from goalnet_data.shards.io import current_umask
 from goalnet_data.shards.manifest import BUILD_DIR, CARD_NAME, MANIFEST_NAME, SHARD_DIR
 from goalnet_data.shards.storage import UnsafePathError, check_relative
 
@@ -44,8 +43,13 @@ class ForeignFilesError(GoalnetError):
 
 
 def _open_mode(path: Path, flags: int) -> int:
-    fd = os.open(path, flags, 0o666)
-    return fd
+    """``os.open`` that never follows a symlink (a planted ``_build/lock`` link must not truncate its target)."""
+    try:
+        return os.open(path, flags | os.O_NOFOLLOW, 0o666)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise ForeignFilesError(f"{path}: is a symlink goalnet did not write; remove it") from None
+        raise
 
 
 class BuildLock:
@@ -130,13 +134,11 @@ class BuildJournal:
         """Append ``rel`` and fsync, before the file is created."""
         check_relative(rel, str(self.path))
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        new = not self.path.exists()
-        with open(self.path, "a") as fh:
+        fd = _open_mode(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+        with os.fdopen(fd, "a") as fh:
             fh.write(json.dumps(rel) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
-        if new:
-            os.chmod(self.path, 0o666 & ~current_umask())
 
     def clear(self) -> None:
         """Remove the journal (after every file it names is gone)."""

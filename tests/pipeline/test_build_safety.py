@@ -220,3 +220,15 @@ def test_lock_is_released_after_a_failed_build(tmp_path: Path) -> None:
     t0 = time.perf_counter()
     assert build_dataset(ToySource(1), tmp_path / "e", SMALL).rows > 0
     assert time.perf_counter() - t0 < 60
+
+
+def test_planted_symlinks_are_never_followed(tmp_path: Path) -> None:
+    target = tmp_path / "precious.txt"
+    target.write_text("keep")
+    for name in ("lock", "journal.jsonl"):
+        out = tmp_path / f"ds-{name}"
+        (out / "_build").mkdir(parents=True)
+        (out / "_build" / name).symlink_to(target)
+        with pytest.raises(ForeignFilesError, match=name.replace(".", r"\.")):
+            build_dataset(SOURCE, out, SMALL)
+        assert target.read_text() == "keep"
