@@ -10,9 +10,11 @@ Allowed outcomes:
 - ``typed_error``: a :class:`goalnet_data.errors.GoalnetError` with a one-line message (and ``validate``
   reports a problem too).
 
-Anything else is a failure: ``different`` (other data, no error), ``untyped`` (another exception), ``multiline``,
-``validate_missed``, ``hang`` (a case over ``--case-timeout`` seconds) or ``memory`` (a MemoryError under the
-``--memory-mb`` address-space cap set with ``resource.setrlimit``). Prints one JSON line of counts per outcome
+Anything else is a failure: ``different`` (other data, no error), ``untyped`` (another exception),
+``multiline``, ``validate_missed``, ``hang`` (a case over ``--case-timeout`` seconds) or ``memory`` (a
+MemoryError under the ``--memory-mb`` address-space cap set with ``resource.setrlimit``). With ``--no-verify``
+(the opt-out) ``different_unverified`` (other data, no error) is allowed too; a traceback, hang or memory
+blow-up is still a failure. Prints one JSON line of counts per outcome
 (and the first failures) and exits 1 when any case failed.
 """
 
@@ -187,8 +189,15 @@ def read_back(ds: Path, pinned_id: str | None) -> tuple[Any, ...]:
     return out
 
 
+def read_unverified(ds: Path) -> tuple[Any, ...]:
+    """Read with ``verify=False`` (the opt-out): every row, no checks but the path rules."""
+    d = open_dataset(str(ds), verify=False)
+    m = d.manifest
+    return d.read_all(), m.rows, m.train_eligible_rows, m.eval_eligible_rows, m.scene_ids
+
+
 def run_case(
-    clean: Path, reference: tuple[Any, ...], pinned_id: str, work: Path, seed: int, index: int
+    clean: Path, reference: tuple[Any, ...], pinned_id: str, work: Path, seed: int, index: int, verify: bool = True
 ) -> tuple[str, str]:
     rng = random.Random(f"{seed}:{index}")
     ds = work / f"case-{index}"
@@ -196,11 +205,11 @@ def run_case(
     what = mutate(ds, rng)
     try:
         try:
-            got = read_back(ds, pinned_id)
+            got = read_back(ds, pinned_id) if verify else read_unverified(ds)
         except GoalnetError as exc:
             if "\n" in str(exc):
                 return "multiline", f"{what}: {exc!r}"
-            if not validate_dataset(str(ds), expect_id=pinned_id)[1]:
+            if verify and not validate_dataset(str(ds), expect_id=pinned_id)[1]:
                 return "validate_missed", f"{what}: {exc}"
             return "typed_error", type(exc).__name__
         except CaseTimeout:
@@ -210,7 +219,9 @@ def run_case(
         except Exception as exc:  # any other exception is exactly what the fuzzer hunts
             return "untyped", f"{what}: {type(exc).__name__}: {exc} | {traceback.format_exc(limit=3)[-600:]}"
         same = got[0].equals(reference[0]) and got[1:] == reference[1:]
-        return ("identical", what) if same else ("different", what)
+        if same:
+            return "identical", what
+        return ("different", what) if verify else ("different_unverified", what)
     finally:
         shutil.rmtree(ds, ignore_errors=True)
 
@@ -225,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--case-timeout", type=float, default=20.0, help="seconds per case")
     p.add_argument("--memory-mb", type=int, default=4096, help="address-space cap (resource.setrlimit)")
+    p.add_argument(
+        "--no-verify",
+        action="store_true",
+        help="read with verify=False: other data without an error is then allowed (different_unverified)",
+    )
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="goalnet-fuzz-") as tmp:
         work = Path(tmp)
@@ -244,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
             start = time.perf_counter()
             signal.setitimer(signal.ITIMER_REAL, args.case_timeout)
             try:
-                outcome, what = run_case(clean, reference, pinned_id, work, args.seed, i)
+                outcome, what = run_case(clean, reference, pinned_id, work, args.seed, i, not args.no_verify)
             except CaseTimeout:
                 outcome, what = "hang", f"case {i}"
             finally:
@@ -253,10 +269,11 @@ def main(argv: list[str] | None = None) -> int:
             counts[outcome] += 1
             if outcome == "typed_error":
                 errors[what] += 1
-            if outcome not in ALLOWED:
+            if outcome not in ALLOWED and not (args.no_verify and outcome == "different_unverified"):
                 failures.append(f"case {i}: {outcome}: {what}")
         report = {
             "cases": args.cases,
+            "verify": not args.no_verify,
             "seed": args.seed,
             "outcomes": dict(sorted(counts.items())),
             "typed_errors": dict(sorted(errors.items())),
