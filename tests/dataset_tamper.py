@@ -133,6 +133,7 @@ CASES: tuple[Tamper, ...] = (
     Tamper("not-json", lambda ds: (ds / MANIFEST_NAME).write_text("{not json"), "not valid JSON"),
     Tamper("deep-json", lambda ds: (ds / MANIFEST_NAME).write_text("[" * 5000 + "]" * 5000), "manifest"),
     Tamper("rows-a-string", _edit(lambda m: m.update(rows="12")), "rows"),
+    Tamper("files-climb", _edit(lambda m: m["files"].append("../../etc/passwd")), "files"),
 )
 
 

@@ -369,4 +369,6 @@ def read_manifest(dataset_dir: str | Path) -> Manifest:
     size = path.stat().st_size
     if size > MAX_MANIFEST_BYTES:
         raise ManifestError(f"{path}: {size} bytes, more than any manifest ({MAX_MANIFEST_BYTES})")
-    return parse_manifest(path.read_bytes(), str(path))
+    with path.open("rb") as fh:
+        data = fh.read(MAX_MANIFEST_BYTES + 1)
+    return parse_manifest(data, str(path))

@@ -126,7 +126,7 @@ class BuildJournal:
                 if isinstance(rel, str):
                     check_relative(rel, str(self.path))
                     out.add(rel)
-            except (ValueError, UnsafePathError):
+            except (ValueError, RecursionError, UnsafePathError):
                 continue
         return out
 

@@ -95,7 +95,7 @@ def _remote_journal(location: DatasetLocation) -> set[str]:
             if isinstance(rel, str):
                 check_relative(rel, REMOTE_JOURNAL)
                 names.add(rel)
-        except (ValueError, UnsafePathError):
+        except (ValueError, RecursionError, UnsafePathError):
             continue
     return names
 

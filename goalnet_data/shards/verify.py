@@ -184,6 +184,12 @@ def check_manifest(manifest: Manifest, where: str) -> list[str]:
     if manifest.rows != total:
         problems.append(_problem(where, "rows", f"{manifest.rows}, the shards' rows add up to {total}"))
     files = set(manifest.files)
+    for rel in manifest.files:
+        try:
+            check_relative(rel, where)
+        except UnsafePathError as exc:
+            problems.append(_problem(where, "files", str(exc).split(": ", 1)[-1]))
+            break
     missing = [p for p in paths if p not in files]
     if missing:
         problems.append(_problem(where, "files", f"does not list the shards {missing[:3]}"))
