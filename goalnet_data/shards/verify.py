@@ -33,6 +33,8 @@ if TYPE_CHECKING:
     from goalnet_data.shards.dataset import ShardDataset
 
 HASH_BLOCK = 1 << 20
+BUFFER_LIMIT = 256 << 20
+"""Shards up to this size are read once into memory for verification; larger ones are read twice, streaming."""
 
 
 class DatasetIntegrityError(GoalnetError):
@@ -97,14 +99,20 @@ def check_shard(ds: ShardDataset, index: int) -> tuple[list[str], ShardCheck | N
         known = _VERIFIED.get(key)
     if known is not None:
         return [], known
-    digest = _sha256(loc, path)
+    data: pa.Buffer | None = None
+    if size <= BUFFER_LIMIT:  # one read for the hash and the read-back (one GET on an object store)
+        with loc.filesystem.open_input_stream(path) as fh:
+            data = fh.read_buffer(size + 1)
+        digest = "sha256:" + hashlib.sha256(memoryview(data)).hexdigest()
+    else:
+        digest = _sha256(loc, path)
     if digest != shard.sha256:
         return [
             _problem(path, "sha256", f"{digest[:23]}... does not match the manifest's {shard.sha256[:23]}...")
         ], None
     problems: list[str] = []
     try:
-        counters, batches, rows, scenes = _read_back(ds, path)
+        counters, batches, rows, scenes = _read_back(ds, path, data)
     except (GoalnetError, pa.ArrowException, OSError, ValueError, KeyError) as exc:
         return [f"{path}: cannot be read: {exc}"], None
     if batches != shard.record_batches:
@@ -128,9 +136,10 @@ def check_shard(ds: ShardDataset, index: int) -> tuple[list[str], ShardCheck | N
     return [], check
 
 
-def _read_back(ds: ShardDataset, path: str) -> tuple[dict[str, int], int, int, list[str]]:
+def _read_back(ds: ShardDataset, path: str, data: pa.Buffer | None) -> tuple[dict[str, int], int, int, list[str]]:
     """(row counters, record batches, rows, scene id per row) from the few small columns the checks need."""
-    with ds.location.filesystem.open_input_file(path) as fh:
+    source = pa.BufferReader(data) if data is not None else ds.location.filesystem.open_input_file(path)
+    with source as fh:
         reader = pa.ipc.open_file(fh)
         check_schema(reader.schema, ds.manifest, path)
         names = reader.schema.names
