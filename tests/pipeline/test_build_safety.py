@@ -232,3 +232,30 @@ def test_planted_symlinks_are_never_followed(tmp_path: Path) -> None:
         with pytest.raises(ForeignFilesError, match=name.replace(".", r"\.")):
             build_dataset(SOURCE, out, SMALL)
         assert target.read_text() == "keep"
+
+
+def test_two_real_builds_into_one_out(tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    code = (
+        "import time\nfrom goalnet_data.testing import ToySource\n"
+        "from goalnet_data.pipeline.build import build_dataset\n"
+        "from goalnet_data.pipeline.config import BuildOptions, PipelineConfig\n"
+        "class Slow(ToySource):\n"
+        "    def load(self, key):\n"
+        "        time.sleep(1.0)\n"
+        "        return super().load(key)\n"
+        f"build_dataset(Slow(3), {str(out)!r}, PipelineConfig(build=BuildOptions(shard_max_rows=150)))\n"
+    )
+    first = subprocess.Popen([sys.executable, "-c", code], cwd=Path(__file__).parents[2], stderr=subprocess.PIPE)
+    lock = out / "_build" / "lock"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (lock.is_file() and lock.read_text().strip()):
+        time.sleep(0.05)
+    try:
+        with pytest.raises(BuildLockedError, match=rf"pid {first.pid}"):
+            build_dataset(SOURCE, out, SMALL)
+    finally:
+        _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err.decode()[-2000:]
+    assert build_dataset(SOURCE, out, SMALL).up_to_date  # the first build finished unharmed
+    assert validate_dataset(str(out))[1] == []
