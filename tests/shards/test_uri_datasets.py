@@ -131,9 +131,9 @@ def test_foreign_objects_are_refused_and_overwrite_removes_only_the_builds_own(
     assert validate_dataset(uri)[1] == []
 
 
-def test_train_and_stream_from_s3(s3: tuple[str, pafs.S3FileSystem], tmp_path: Path) -> None:
+def test_train_eval_render_and_stream_from_s3(s3: tuple[str, pafs.S3FileSystem], tmp_path: Path) -> None:
     pytest.importorskip("torch")
-    from goalnet_model.cli import train_main
+    from goalnet_model.cli import eval_main, train_main
     from goalnet_model.loader import Selection, ShardStream
 
     query, _ = s3
@@ -143,3 +143,10 @@ def test_train_and_stream_from_s3(s3: tuple[str, pafs.S3FileSystem], tmp_path: P
     assert sum(len(b) for b in ShardStream(uri, 64, Selection.TRAIN)) == m.train_eligible_rows
     assert train_main(["--shards", uri, "--out", str(tmp_path / "run"), "--model", "cv", "--quiet"]) == 0
     assert (tmp_path / "run" / "checkpoint.json").is_file()
+    metrics = tmp_path / "metrics.json"
+    assert eval_main(["--checkpoint", str(tmp_path / "run"), "--shards", uri, "--quiet", "--out", str(metrics)]) == 0
+    import json
+
+    assert json.loads(metrics.read_text())["metrics"]["all"]["count"] == m.eval_eligible_rows
+    png = tmp_path / "r.png"
+    assert data_main(["render", uri, "--sample", "toy-0-s8", "--out", str(png)]) == 0 and png.stat().st_size > 0
