@@ -282,10 +282,13 @@ def train(
             for group in optimizer.param_groups:  # a function of the step, so resuming needs no scheduler state
                 group["lr"] = learning_rate(step)
             loss = step_module(batch.to(device))
-            if not bool(torch.isfinite(loss.detach()).all()):
+            bad = torch.tensor([0.0 if bool(torch.isfinite(loss.detach()).all()) else 1.0], device=device)
+            if distributed:  # every rank stops together, so none waits in backward's all-reduce for ever
+                dist.all_reduce(bad)
+            if bad.item() > 0:
                 raise NonFiniteLossError(
-                    f"{shards}: step {step + 1} (epoch {epoch + 1}): the loss is {float(loss.detach())}; training "
-                    "stopped (the last checkpoint, if any, is kept)"
+                    f"{shards}: step {step + 1} (epoch {epoch + 1}): the loss is not finite ({float(loss.detach())} on "
+                    f"rank {rank}); training stopped (the last checkpoint, if any, is kept)"
                 )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

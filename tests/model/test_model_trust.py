@@ -93,7 +93,7 @@ def test_nan_loss_stops_naming_the_step(toy_shards: Path, tmp_path: Path, monkey
         return loss * float("nan") if calls["n"] == 3 else loss
 
     monkeypatch.setattr(train_mod._LossStep, "forward", forward)
-    with pytest.raises(NonFiniteLossError, match=r"step 3 \(epoch 1\): the loss is nan"):
+    with pytest.raises(NonFiniteLossError, match=r"step 3 \(epoch 1\): the loss is not finite \(nan on rank 0\)"):
         train(
             str(toy_shards),
             tmp_path / "run",
