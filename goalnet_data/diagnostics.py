@@ -321,7 +321,7 @@ def diagnose_dataset(dataset: ShardDataset) -> DiagnosticCounts:
         names = dataset.open_shard(index).schema.names
         wanted = [n for n in names if n in _COLUMNS or n.startswith("map_")]
         options = pa.ipc.IpcReadOptions(included_fields=[names.index(n) for n in wanted])
-        with dataset.filesystem.open_input_file(dataset.shard_path(info)) as fh:
+        with dataset.location.filesystem.open_input_file(dataset.shard_path(info)) as fh:
             reader = pa.ipc.open_file(fh, options=options)
             for b in range(reader.num_record_batches):
                 table = pa.Table.from_batches([reader.get_batch(b)])

@@ -98,7 +98,7 @@ def _read_columns(dataset: ShardDataset) -> pa.Table:
         names = dataset.open_shard(index).schema.names
         wanted = [c for c in _STAT_COLUMNS if c in names]
         options = pa.ipc.IpcReadOptions(included_fields=[names.index(c) for c in wanted])
-        with dataset.filesystem.open_input_file(dataset.shard_path(info)) as fh:
+        with dataset.location.filesystem.open_input_file(dataset.shard_path(info)) as fh:
             parts.append(pa.ipc.open_file(fh, options=options).read_all())
     return pa.concat_tables(parts) if parts else pa.table({c: [] for c in _STAT_COLUMNS})
 

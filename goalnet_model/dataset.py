@@ -131,7 +131,7 @@ class GoalNetDataset(Dataset[Batch]):
                 continue
             names = self._reader(shard).schema.names  # open_shard first: every check it makes applies
             projection = pa.ipc.IpcReadOptions(included_fields=[names.index(c) for c in _INDEX_COLUMNS])
-            with self.dataset.filesystem.open_input_file(self.dataset.shard_path(info)) as fh:
+            with self.dataset.location.filesystem.open_input_file(self.dataset.shard_path(info)) as fh:
                 flags = pa.ipc.open_file(fh, options=projection)
                 for b in range(flags.num_record_batches):
                     rb = flags.get_batch(b)
@@ -188,6 +188,8 @@ class GoalNetDataset(Dataset[Batch]):
 
 def _memory_mapped(ds: ShardDataset) -> ShardDataset:
     """The same dataset read through memory maps when it is on the local filesystem."""
-    if isinstance(ds.filesystem, pafs.LocalFileSystem):
-        return dataclasses.replace(ds, filesystem=pafs.LocalFileSystem(use_mmap=True))
+    if isinstance(ds.location.filesystem, pafs.LocalFileSystem):
+        return dataclasses.replace(
+            ds, location=dataclasses.replace(ds.location, filesystem=pafs.LocalFileSystem(use_mmap=True))
+        )
     return ds
