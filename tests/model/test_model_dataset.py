@@ -12,6 +12,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from goalnet_data.errors import SchemaVersionError
+from goalnet_data.shards.verify import DatasetIntegrityError
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_model import GoalNetDataset, collate
 from goalnet_model.batch import Batch, batch_from_arrow
@@ -102,5 +103,6 @@ def test_refuses_a_shard_whose_schema_differs(toy_shards: Path, tmp_path: Path) 
     manifest = json.loads((copy / "manifest.json").read_text())
     manifest["schema"]["fingerprint"] = "sha256:" + "0" * 64
     (copy / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(SchemaVersionError, match="fingerprint"):
+    # verification on read (the manifest's fingerprint against the shard's) refuses it before the schema check
+    with pytest.raises((SchemaVersionError, DatasetIntegrityError), match="fingerprint"):
         GoalNetDataset(str(copy))
