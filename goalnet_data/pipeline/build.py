@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import multiprocessing
 import os
 import platform
 import re
@@ -37,6 +36,7 @@ from goalnet_data.errors import GoalnetError
 from goalnet_data.features import compute_features
 from goalnet_data.goals import GoalStats
 from goalnet_data.pipeline.config import PipelineConfig
+from goalnet_data.pipeline.engine import Engine, LocalEngine
 from goalnet_data.pipeline.progress import Progress
 from goalnet_data.pipeline.rows import concat, feature_rows
 from goalnet_data.pipeline.source import SceneSource, SourceScene
@@ -102,13 +102,6 @@ def scene_table(source_scene: SourceScene, pipeline: PipelineConfig) -> tuple[pa
 
 # --- worker side ------------------------------------------------------------------------------------------
 
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(source: SceneSource, pipeline: PipelineConfig) -> None:
-    _WORKER["source"] = source
-    _WORKER["pipeline"] = pipeline
-
 
 def _serialize(table: pa.Table) -> bytes:
     sink = pa.BufferOutputStream()
@@ -122,10 +115,10 @@ def _deserialize(data: bytes) -> pa.Table:
     return pa.ipc.open_stream(pa.py_buffer(data)).read_all()
 
 
-def _process(key: str) -> tuple[str, bytes | None, dict[str, int], str, dict[str, Any] | None]:
+def process_scene(
+    source: SceneSource, pipeline: PipelineConfig, key: str
+) -> tuple[str, bytes | None, dict[str, int], str, dict[str, Any] | None]:
     """Worker: (key, Arrow stream bytes or None, stats counters, error message, ingest report)."""
-    source: SceneSource = _WORKER["source"]
-    pipeline: PipelineConfig = _WORKER["pipeline"]
     try:
         loaded = source.load(key)
         table, stats = scene_table(loaded, pipeline)
@@ -134,15 +127,11 @@ def _process(key: str) -> tuple[str, bytes | None, dict[str, int], str, dict[str
     return key, _serialize(table), stats.to_dict(), "", loaded.report
 
 
-def _results(keys: list[str], source: SceneSource, pipeline: PipelineConfig, workers: int) -> Iterator[Any]:
-    if workers <= 1:
-        _init_worker(source, pipeline)
-        for key in keys:
-            yield _process(key)
-        return
-    ctx = multiprocessing.get_context("fork" if platform.system() == "Linux" else "spawn")
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(source, pipeline), maxtasksperchild=50) as pool:
-        yield from pool.imap(_process, keys, chunksize=1)
+def _results(
+    keys: list[str], source: SceneSource, pipeline: PipelineConfig, workers: int, engine: Engine | None
+) -> Iterator[Any]:
+    """Scene results in key order, from ``engine`` (default: the local pool of ``workers``)."""
+    return (engine or LocalEngine(workers)).map_scenes(process_scene, keys, source, pipeline)
 
 
 # --- parent side ------------------------------------------------------------------------------------------
@@ -243,6 +232,7 @@ def build_dataset(
     overwrite: bool = False,
     strict: bool = False,
     progress: bool = False,
+    engine: Engine | None = None,
 ) -> BuildResult:
     """Build a dataset directory from ``source``.
 
@@ -254,6 +244,8 @@ def build_dataset(
         overwrite: replace a dataset built with another fingerprint.
         strict: a broken scene stops the build instead of being skipped and recorded.
         progress: print a progress line on stderr.
+        engine: where scenes are computed (:mod:`goalnet_data.pipeline.engine`); default: a local pool of
+            ``workers``. Shards are byte-identical for every engine.
 
     Returns:
         :class:`BuildResult`.
@@ -322,7 +314,7 @@ def build_dataset(
     bar = Progress(len(keys), enabled=progress, done=len(keys) - len(remaining))
     current = _OpenShard(out, len(shards), opts.record_batch_rows, opts.zstd_level)
     try:
-        for key, data, counters, error, report in _results(remaining, source, pipeline, workers):
+        for key, data, counters, error, report in _results(remaining, source, pipeline, workers, engine):
             current.covered.append(key)
             if report is not None:
                 current.reports[key] = report

@@ -32,6 +32,18 @@ def register(sub: Any) -> None:
     p.add_argument("--objects-topic", default=None, help="tracked-object topic (MCAP; default /markers/annotations)")
     p.add_argument("--out", required=True, help="output dataset directory")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--engine",
+        default="local",
+        choices=["local", "ray"],
+        help="local: a process pool (default); ray: one Ray task per scene (pip install 'goalnet[ray]')",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster to join (auto, host:6379, ray://host:10001; default: a private local Ray, --workers CPUs)",
+    )
     p.add_argument("--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file")
     p.add_argument("--overwrite", action="store_true", help="replace a dataset built with another config")
     p.add_argument("--strict", action="store_true", help="a broken scene stops the build")
@@ -64,6 +76,7 @@ def _fail(message: str) -> int:
 def _build(args: argparse.Namespace) -> int:
     from goalnet_data.pipeline.build import build_dataset, default_workers
     from goalnet_data.pipeline.config import load_pipeline
+    from goalnet_data.pipeline.engine import make_engine
 
     try:
         module = importlib.import_module(SOURCES[args.source])
@@ -77,6 +90,7 @@ def _build(args: argparse.Namespace) -> int:
         workers = args.workers if args.workers is not None else default_workers()
         if workers < 1:
             return _fail(f"--workers must be >= 1, got {workers}")
+        engine = make_engine(args.engine, workers, args.ray_address)
         result = build_dataset(
             source,
             args.out,
@@ -85,6 +99,7 @@ def _build(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             strict=args.strict,
             progress=not args.no_progress and sys.stderr.isatty(),
+            engine=engine,
         )
     except (GoalnetError, ValueError) as exc:
         return _fail(str(exc))
