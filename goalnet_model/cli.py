@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -37,9 +38,10 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None, body: Any)
         args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:  # argparse exits 2 on usage errors and 0 on --help / --version
         return int(exc.code) if isinstance(exc.code, int) else 2
-    logging.basicConfig(
-        level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s"
-    )
+    level = logging.WARNING if args.quiet else logging.INFO
+    if not _main_rank():
+        level = logging.ERROR  # under torchrun only rank 0 logs (errors from any rank still show)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if args.threads:
         torch.set_num_threads(args.threads)
     try:
@@ -48,6 +50,11 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None, body: Any)
     except (GoalnetError, ValueError) as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 1
+
+
+def _main_rank() -> bool:
+    """Not a torchrun rank other than 0 (only rank 0 prints and logs)."""
+    return int(os.environ.get("RANK", "0")) == 0
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -116,6 +123,8 @@ def _train(args: argparse.Namespace) -> int:
     except RunExistsError as exc:
         print(f"goalnet-train: error: {exc}", file=sys.stderr)
         return 1
+    if not _main_rank():
+        return 0
     val = metrics.get("val", {})
     print(f"{model.display_name}: run {args.out}")
     if val:
@@ -192,3 +201,7 @@ def _eval(args: argparse.Namespace) -> int:
 def eval_main(argv: Sequence[str] | None = None) -> int:
     """``goalnet-eval``."""
     return _run(eval_parser(), argv, _eval)
+
+
+if __name__ == "__main__":  # ``python -m goalnet_model.cli`` is goalnet-train (so ``torchrun -m goalnet_model.cli``)
+    sys.exit(train_main())

@@ -80,10 +80,10 @@ class SceneFilter:
         return inside if self.keep_listed else pc.invert(inside)
 
 
-def reader_slot() -> tuple[int, int]:
-    """(this reader's index, number of readers) over DDP ranks x DataLoader workers."""
+def reader_slot(across_ranks: bool = True) -> tuple[int, int]:
+    """(this reader's index, number of readers) over DDP ranks (unless not ``across_ranks``) x DataLoader workers."""
     rank, world = 0, 1
-    if dist.is_available() and dist.is_initialized():
+    if across_ranks and dist.is_available() and dist.is_initialized():
         rank, world = dist.get_rank(), dist.get_world_size()
     info = get_worker_info()
     wid, workers = (info.id, info.num_workers) if info is not None else (0, 1)
@@ -106,6 +106,8 @@ class ShardStream(IterableDataset[Batch]):
         cache_bytes: keep up to this many bytes of decoded, filtered record batches in memory per reader, so
             later epochs skip reading and decompressing (0: off). Workers keep their cache across epochs only
             with persistent workers (:func:`make_loader` makes them persistent).
+        across_ranks: under ``torch.distributed``, each rank reads its own share (the default, for training);
+            False: this process reads every selected row (rank 0's validation, anchors every rank computes).
     """
 
     def __init__(
@@ -120,6 +122,7 @@ class ShardStream(IterableDataset[Batch]):
         shuffle_buffer: int = 8,
         drop_last: bool = False,
         cache_bytes: int = 0,
+        across_ranks: bool = True,
     ) -> None:
         super().__init__()
         if batch_size < 1:
@@ -136,6 +139,7 @@ class ShardStream(IterableDataset[Batch]):
         self.drop_last = drop_last
         self.epoch = 0
         self.cache_bytes = cache_bytes
+        self.across_ranks = across_ranks
         self._cache: dict[tuple[int, int], pa.RecordBatch] = {}
         self._cached_bytes = 0
         self._worker_iterations = 0
@@ -169,7 +173,7 @@ class ShardStream(IterableDataset[Batch]):
 
     def iter_tables(self) -> Iterator[pa.Table]:
         """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short)."""
-        slot, readers = reader_slot()
+        slot, readers = reader_slot(self.across_ranks)
         epoch = self._current_epoch()
         rng = np.random.default_rng([self.seed, epoch, slot])
         units = self.units(slot, readers, epoch)

@@ -5,8 +5,9 @@ A run directory holds ``checkpoint.pt`` / ``checkpoint.json`` (see :mod:`goalnet
 else a deterministic hold-out of ``val_fraction`` of the training dataset's scenes, with the evaluation row
 selection (App. B.1). Checkpoints are written after every epoch and when ``max_steps`` stops the run; resuming
 restores model, optimizer, step and epoch and continues with the next epoch. Under ``torchrun`` (``RANK`` in
-the environment) the model is wrapped in DistributedDataParallel and every rank reads its own shards; rank 0
-validates and writes checkpoints.
+the environment) every rank reads its own rows and trains on ``batch_size / world size`` of them per step with
+the gradient of the global batch's mean loss (:mod:`goalnet_model.distributed`); rank 0 logs, validates and
+writes checkpoints.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.distributed as dist
 from torch import Tensor, nn
 
 from goalnet_data.errors import GoalnetError
@@ -32,6 +32,7 @@ from goalnet_data.shards.tensors import to_numpy
 from goalnet_model.batch import Batch
 from goalnet_model.checkpoint import CheckpointMeta, load_checkpoint, save_checkpoint
 from goalnet_model.config import ModelKind, TrainConfig
+from goalnet_model.distributed import DEBUG_DIR_ENV, RankContext, trainable_parameters, write_debug_dump
 from goalnet_model.evaluate import evaluate
 from goalnet_model.loader import SceneFilter, Selection, ShardStream, holdout_scenes, make_loader, resolve_device
 from goalnet_model.models import build_model
@@ -47,7 +48,7 @@ class RunExistsError(GoalnetError):
 
 
 class _LossStep(nn.Module):
-    """Wraps a predictor so that DDP sees the loss computation as ``forward``."""
+    """Wraps a predictor so that the loss computation is one module call (``forward``)."""
 
     parts: dict[str, float]
 
@@ -99,13 +100,29 @@ def train(
         SchemaVersionError: the dataset or the resumed checkpoint has an unsupported schema major version.
     """
     # --- distributed (torchrun) and device
-    distributed = "RANK" in os.environ and int(os.environ.get("WORLD_SIZE", "1")) > 1
-    if distributed and not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    rank = dist.get_rank() if distributed else 0
+    ranks = RankContext.from_env()
+    try:
+        return _train(shards, run_dir, cfg, device_name, val_shards, resume, overwrite, progress, ranks)
+    finally:
+        ranks.close()
+
+
+def _train(
+    shards: str,
+    run_dir: Path,
+    cfg: TrainConfig,
+    device_name: str,
+    val_shards: str | None,
+    resume: bool,
+    overwrite: bool,
+    progress: bool,
+    ranks: RankContext,
+) -> dict[str, Any]:
+    distributed, rank = ranks.distributed, ranks.rank
+    local_batch = ranks.local_batch(cfg.batch_size)
     device = resolve_device(device_name)
     if distributed and device.type == "cuda":
-        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        device = torch.device("cuda", ranks.local_rank)
         torch.cuda.set_device(device)
 
     # --- resume or start fresh
@@ -140,14 +157,14 @@ def train(
     bev = cfg.model.bev if cfg.model.kind.uses_bev else None
     train_stream = ShardStream(
         shards,
-        cfg.batch_size,
+        local_batch,
         Selection.TRAIN,
         shuffle=True,
         seed=cfg.seed,
         bev=bev,
         scene_filter=SceneFilter(held, keep_listed=False),
         shuffle_buffer=cfg.shuffle_buffer,
-        drop_last=distributed,
+        drop_last=False,  # every rank's short last batch is trained on: the ranks together cover the selection
         cache_bytes=cfg.cache_mb << 20,
     )
     val_stream: ShardStream | None = None
@@ -158,13 +175,15 @@ def train(
             Selection.EVAL,
             bev=bev,
             scene_filter=SceneFilter(held, keep_listed=True),
+            across_ranks=False,  # rank 0 validates on every held-out row
         )
 
     # --- model (anchors / trajectory sets come from the training futures)
     trajectory_set: Tensor | None = None
     if state is None and cfg.model.kind in (ModelKind.MULTIPATH, ModelKind.COVERNET):
         futures = training_futures(
-            ShardStream(shards, 4096, Selection.TRAIN, scene_filter=train_stream.scene_filter), cfg.anchor_samples
+            ShardStream(shards, 4096, Selection.TRAIN, scene_filter=train_stream.scene_filter, across_ranks=False),
+            cfg.anchor_samples,
         )
         if cfg.model.kind is ModelKind.MULTIPATH:
             sets = kmeans_anchors(futures, cfg.model.num_anchors, seed=cfg.seed)
@@ -177,10 +196,8 @@ def train(
     if state is not None:
         model.load_state_dict(state["model"])
     model.to(device)
+    ranks.broadcast_module(model)  # identical starting point on every rank
     loss_step = _LossStep(model)
-    step_module: nn.Module = loss_step
-    if distributed and model.trainable:
-        step_module = nn.parallel.DistributedDataParallel(step_module)
 
     # --- optimizer
     optimizer: torch.optim.Optimizer | None = None
@@ -237,24 +254,38 @@ def train(
         return cfg.lr * (cfg.min_lr_ratio + (1.0 - cfg.min_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress)))
 
     loader = make_loader(train_stream, cfg.num_workers)
+    params = trainable_parameters(model)
+    trained_rows: list[tuple[str, str]] | None = [] if os.environ.get(DEBUG_DIR_ENV) else None
     stop = False
     recent: list[float] = []
     while epoch < cfg.epochs and not stop:
         train_stream.set_epoch(epoch)
         bar = ProgressBar(steps_per_epoch, enabled=progress and rank == 0, label=f"epoch {epoch + 1}/{cfg.epochs} ")
         model.train()
-        for batch in loader:
+        batches = iter(loader)
+        while True:
+            batch = next(batches, None)
+            if batch is None and not distributed:
+                break
             for group in optimizer.param_groups:  # a function of the step, so resuming needs no scheduler state
                 group["lr"] = learning_rate(step)
-            loss = step_module(batch.to(device))
             optimizer.zero_grad(set_to_none=True)
-            loss.backward()
+            rows, loss_value = 0, 0.0
+            if batch is not None:  # a rank out of data still joins the step's reduction, with 0 rows
+                loss = loss_step(batch.to(device))
+                loss.backward()
+                rows, loss_value = len(batch), float(loss.detach())
+            rows, loss_value = ranks.reduce_step(params, rows, loss_value)
+            if rows == 0:  # every rank is out of data: the epoch ends on all of them at the same step
+                break
+            if trained_rows is not None and batch is not None:
+                trained_rows.extend(zip(batch.sample_id, batch.actor_id, strict=True))
             if cfg.grad_clip > 0:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             optimizer.step()
             step += 1
-            recent.append(float(loss.detach()))
-            bar.update(len(batch), f"loss {np.mean(recent[-20:]):.3f}")
+            recent.append(loss_value)
+            bar.update(rows, f"loss {np.mean(recent[-20:]):.3f}")
             if (step % 20 == 0 or step == 1) and rank == 0:
                 parts = loss_step.parts
                 record = {"step": step, "epoch": epoch, "loss": float(np.mean(recent[-20:])), "lr": learning_rate(step)}
@@ -274,8 +305,9 @@ def train(
             "train_samples_per_s": round(train_sps, 1),
         }
         checkpoint(metrics)
-    if distributed:
-        dist.barrier()
+    ranks.barrier()
+    if trained_rows is not None:
+        write_debug_dump(ranks, model, trained_rows, step)
     return metrics
 
 
