@@ -28,7 +28,7 @@ from torch import nn
 
 DEBUG_DIR_ENV = "GOALNET_DDP_DEBUG_DIR"
 """When set, every rank writes ``rank-<r>.json`` there after training: the (sample_id, actor_id) of each row it
-trained on and a hash of its parameters (for tests and for checking a cluster setup)."""
+trained on, its step and batch counts and a hash of its parameters (for tests and for checking a cluster setup)."""
 
 
 @dataclasses.dataclass
@@ -139,8 +139,18 @@ def parameter_hash(module: nn.Module) -> str:
     return "sha256:" + h.hexdigest()
 
 
-def write_debug_dump(ctx: RankContext, module: nn.Module, rows: list[tuple[str, str]], steps: int) -> Path | None:
-    """With ``GOALNET_DDP_DEBUG_DIR`` set: write this rank's rows and parameter hash; returns the file."""
+def write_debug_dump(
+    ctx: RankContext, module: nn.Module, rows: list[tuple[str, str]], steps: int, batches: int
+) -> Path | None:
+    """With ``GOALNET_DDP_DEBUG_DIR`` set: write this rank's rows and parameter hash; returns the file.
+
+    Args:
+        ctx: this rank.
+        module: the trained model.
+        rows: (sample_id, actor_id) of every row this rank trained on.
+        steps: optimizer steps (the same on every rank).
+        batches: steps in which this rank had rows.
+    """
     where = os.environ.get(DEBUG_DIR_ENV)
     if not where:
         return None
@@ -151,6 +161,7 @@ def write_debug_dump(ctx: RankContext, module: nn.Module, rows: list[tuple[str, 
         "rank": ctx.rank,
         "world": ctx.world,
         "steps": steps,
+        "batches": batches,
         "params_sha256": parameter_hash(module),
         "rows": [list(r) for r in rows],
     }

@@ -80,11 +80,20 @@ class SceneFilter:
         return inside if self.keep_listed else pc.invert(inside)
 
 
-def reader_slot(across_ranks: bool = True) -> tuple[int, int]:
-    """(this reader's index, number of readers) over DDP ranks (unless not ``across_ranks``) x DataLoader workers."""
-    rank, world = 0, 1
-    if across_ranks and dist.is_available() and dist.is_initialized():
-        rank, world = dist.get_rank(), dist.get_world_size()
+def rank_and_world() -> tuple[int, int]:
+    """(rank, world size) of ``torch.distributed`` when it is initialised, else (0, 1)."""
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def reader_slot(ranks: tuple[int, int] | None = None) -> tuple[int, int]:
+    """(this reader's index, number of readers) over DDP ranks x DataLoader workers.
+
+    Args:
+        ranks: (rank, world size); None asks ``torch.distributed`` (which a spawned DataLoader worker cannot).
+    """
+    rank, world = rank_and_world() if ranks is None else ranks
     info = get_worker_info()
     wid, workers = (info.id, info.num_workers) if info is not None else (0, 1)
     return rank * workers + wid, world * workers
@@ -139,7 +148,7 @@ class ShardStream(IterableDataset[Batch]):
         self.drop_last = drop_last
         self.epoch = 0
         self.cache_bytes = cache_bytes
-        self.across_ranks = across_ranks
+        self.ranks = rank_and_world() if across_ranks else (0, 1)  # taken here: workers get a copy
         self._cache: dict[tuple[int, int], pa.RecordBatch] = {}
         self._cached_bytes = 0
         self._worker_iterations = 0
@@ -173,7 +182,7 @@ class ShardStream(IterableDataset[Batch]):
 
     def iter_tables(self) -> Iterator[pa.Table]:
         """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short)."""
-        slot, readers = reader_slot(self.across_ranks)
+        slot, readers = reader_slot(self.ranks)
         epoch = self._current_epoch()
         rng = np.random.default_rng([self.seed, epoch, slot])
         units = self.units(slot, readers, epoch)

@@ -256,6 +256,7 @@ def _train(
     loader = make_loader(train_stream, cfg.num_workers)
     params = trainable_parameters(model)
     trained_rows: list[tuple[str, str]] | None = [] if os.environ.get(DEBUG_DIR_ENV) else None
+    local_batches = 0
     stop = False
     recent: list[float] = []
     while epoch < cfg.epochs and not stop:
@@ -280,6 +281,7 @@ def _train(
                 break
             if trained_rows is not None and batch is not None:
                 trained_rows.extend(zip(batch.sample_id, batch.actor_id, strict=True))
+                local_batches += 1
             if cfg.grad_clip > 0:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             optimizer.step()
@@ -307,7 +309,7 @@ def _train(
         checkpoint(metrics)
     ranks.barrier()
     if trained_rows is not None:
-        write_debug_dump(ranks, model, trained_rows, step)
+        write_debug_dump(ranks, model, trained_rows, step, local_batches)
     return metrics
 
 

@@ -69,7 +69,8 @@ def selected_rows(uri: Path, held: frozenset[str]) -> list[tuple[str, str]]:
 def test_two_ranks_cover_the_selection_once_with_rank0_output_and_equal_parameters(
     uneven: Path, tmp_path: Path
 ) -> None:
-    args = ["--shards", str(uneven), "--epochs", "1", "--batch-size", "64", *TRAIN_FLAGS]
+    # 2 DataLoader workers a rank: 4 readers for 3 shards, so the split is by record batch
+    args = ["--shards", str(uneven), "--epochs", "1", "--batch-size", "64", "--workers", "2", *TRAIN_FLAGS]
     run, dumps, output = torchrun(tmp_path, "uneven", args)
     # disjoint rows that together cover the training selection (hold-out scenes excluded)
     held = holdout_scenes(open_dataset(str(uneven)), TrainConfig().val_fraction)
@@ -80,10 +81,12 @@ def test_two_ranks_cover_the_selection_once_with_rank0_output_and_equal_paramete
     assert not set(rows0) & set(rows1)
     expected = selected_rows(uneven, held)
     assert sorted(rows0 + rows1) == sorted(expected)
-    # the same number of steps on both ranks: as many as the rank with more rows needs (32 rows per rank)
-    steps = [-(-len(rows0) // 32), -(-len(rows1) // 32)]
-    assert steps[0] != steps[1]  # the split really was uneven (2 shards vs 1)
-    assert dumps[0]["steps"] == dumps[1]["steps"] == max(steps)
+    # the same number of steps on both ranks: as many as the rank with more batches (32 rows a rank) needs
+    batches = [dumps[r]["batches"] for r in (0, 1)]
+    for r, rows in enumerate((rows0, rows1)):
+        assert -(-len(rows) // 32) <= batches[r] <= len(rows) // 32 + 2  # at most a short batch per worker
+    assert batches[0] != batches[1]  # the split really was uneven (2 shards vs 1)
+    assert dumps[0]["steps"] == dumps[1]["steps"] == max(batches)
     assert dumps[0]["params_sha256"] == dumps[1]["params_sha256"]
     meta, state = load_checkpoint(run)
     model = build_model(meta.config.model)
