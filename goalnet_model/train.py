@@ -119,7 +119,6 @@ def _train(
     ranks: RankContext,
 ) -> dict[str, Any]:
     distributed, rank = ranks.distributed, ranks.rank
-    local_batch = ranks.local_batch(cfg.batch_size)
     device = resolve_device(device_name)
     if distributed and device.type == "cuda":
         device = torch.device("cuda", ranks.local_rank)
@@ -155,6 +154,7 @@ def _train(
         )
     held = frozenset() if val_shards else holdout_scenes(dataset, cfg.val_fraction)
     bev = cfg.model.bev if cfg.model.kind.uses_bev else None
+    local_batch = ranks.local_batch(cfg.batch_size)  # after a resume: the checkpoint's global batch
     train_stream = ShardStream(
         shards,
         local_batch,

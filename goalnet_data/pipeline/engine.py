@@ -124,6 +124,8 @@ class RayEngine:
     def map_scenes(self, fn: SceneFn, keys: list[str], source: SceneSource, pipeline: PipelineConfig) -> Iterator[Any]:
         """See :class:`Engine`."""
         ray = _import_ray()
+        if not keys:  # e.g. a resumed build with every scene done: no cluster needed
+            return
         started = False
         if not ray.is_initialized():
             self._connect(ray)
@@ -153,8 +155,6 @@ class RayEngine:
     def _run(
         self, ray: Any, fn: SceneFn, keys: list[str], source: SceneSource, pipeline: PipelineConfig
     ) -> Iterator[Any]:
-        if not keys:
-            return
         window = self.max_in_flight or max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
         task = ray.remote(num_cpus=1, max_retries=2)(fn)
         source_ref, pipeline_ref = ray.put(source), ray.put(pipeline)  # shipped once, not once per task
