@@ -102,6 +102,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 variants[name](out)
                 seconds[name].append(time.perf_counter() - t0)
+                print(f"repeat {r} {name}: {seconds[name][-1]:.2f} s", file=sys.stderr, flush=True)
                 if shard_hashes(out) != reference:
                     raise SystemExit(f"{name}: shards differ from the reference build")
                 shutil.rmtree(out)

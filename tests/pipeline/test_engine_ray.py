@@ -63,6 +63,12 @@ def test_missing_ray_is_one_clear_error(monkeypatch: pytest.MonkeyPatch, tmp_pat
     assert not (tmp_path / "ds" / "manifest.json").exists()
 
 
+def test_nothing_to_build_starts_no_ray(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    assert list(RayEngine().map_scenes(lambda *_: None, [], ToySource(1), SMALL)) == []
+    assert not ray.is_initialized()
+
+
 def test_cli_engine_flags_fail_in_one_line(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
