@@ -22,6 +22,7 @@ import enum
 import multiprocessing
 import os
 import platform
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,6 +100,15 @@ def _import_ray() -> Any:
             f"--engine ray needs Ray, which is not installed ({exc}); install it with: pip install 'goalnet[ray]'"
         ) from None
     return ray
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def _one_line(text: str) -> str:
+    """The last non-empty line of a (Ray, possibly coloured) message, without terminal colour codes."""
+    lines = [ln.strip() for ln in _ANSI.sub("", text).splitlines() if ln.strip()]
+    return lines[-1] if lines else "(no message)"
 
 
 def _code_root() -> str:
@@ -180,12 +190,13 @@ class RayEngine:
         try:
             return ray.get(ref)
         except ray.exceptions.RayTaskError as exc:
-            cause = exc.cause if isinstance(exc.cause, BaseException) else None
+            cause = getattr(exc, "cause", None)
             if isinstance(cause, GoalnetError | ValueError):
                 raise cause from None  # the same error the local engine would raise
-            raise EngineError(f"ray: scene {key}: task failed: {str(exc).splitlines()[0]}") from None
+            what = f"{type(cause).__name__}: {_one_line(str(cause))}" if cause is not None else _one_line(str(exc))
+            raise EngineError(f"ray: scene {key}: task failed: {what}") from None
         except ray.exceptions.RayError as exc:  # a lost worker or node, after Ray's own retries
-            raise EngineError(f"ray: scene {key}: {type(exc).__name__}: {str(exc).splitlines()[0]}") from None
+            raise EngineError(f"ray: scene {key}: {type(exc).__name__}: {_one_line(str(exc))}") from None
 
 
 def make_engine(

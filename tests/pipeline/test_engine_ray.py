@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -133,3 +134,7 @@ def test_ray_builds_match_local_on_a_running_instance(ray_instance: Any, tmp_pat
     with pytest.raises(GoalnetError, match="scene toy-2: SourceFormatError"):
         build_dataset(toy, tmp_path / "strict", SMALL, strict=True, engine=RayEngine())
     assert not (tmp_path / "strict" / "manifest.json").exists()
+    # a task that fails unexpectedly (os.path.join on a source object: TypeError) is one line naming the scene
+    with pytest.raises(EngineError, match=r"^ray: scene toy-0: task failed: .*TypeError") as err:
+        list(RayEngine().map_scenes(os.path.join, ["toy-0"], toy, SMALL))
+    assert "\n" not in str(err.value)
