@@ -106,11 +106,20 @@ def count_rows(dataset: ShardDataset, selection: Selection, scene_filter: SceneF
     return total
 
 
-def reader_slot() -> tuple[int, int]:
-    """(this reader's index, number of readers) over DDP ranks x DataLoader workers."""
-    rank, world = 0, 1
+def rank_and_world() -> tuple[int, int]:
+    """(rank, world size) of ``torch.distributed`` when it is initialised, else (0, 1)."""
     if dist.is_available() and dist.is_initialized():
-        rank, world = dist.get_rank(), dist.get_world_size()
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def reader_slot(ranks: tuple[int, int] | None = None) -> tuple[int, int]:
+    """(this reader's index, number of readers) over DDP ranks x DataLoader workers.
+
+    Args:
+        ranks: (rank, world size); None asks ``torch.distributed`` (which a spawned DataLoader worker cannot).
+    """
+    rank, world = rank_and_world() if ranks is None else ranks
     info = get_worker_info()
     wid, workers = (info.id, info.num_workers) if info is not None else (0, 1)
     return rank * workers + wid, world * workers
@@ -133,6 +142,8 @@ class ShardStream(IterableDataset[Batch]):
             later epochs skip reading and decompressing (0: off). Workers keep their cache across epochs only
             with persistent workers (:func:`make_loader` makes them persistent).
         verify: check the dataset against its manifest now (see the module docstring); False is the opt-out.
+        across_ranks: under ``torch.distributed``, each rank reads its own share (the default, for training);
+            False: this process reads every selected row (rank 0's validation, anchors every rank computes).
 
     Raises:
         DatasetIntegrityError: with ``verify``, a shard or the manifest does not match.
@@ -151,6 +162,7 @@ class ShardStream(IterableDataset[Batch]):
         drop_last: bool = False,
         cache_bytes: int = 0,
         verify: bool = True,
+        across_ranks: bool = True,
     ) -> None:
         super().__init__()
         if batch_size < 1:
@@ -168,6 +180,7 @@ class ShardStream(IterableDataset[Batch]):
         self.drop_last = drop_last
         self.epoch = 0
         self.cache_bytes = cache_bytes
+        self.ranks = rank_and_world() if across_ranks else (0, 1)  # taken here: workers get a copy
         self._cache: dict[tuple[int, int], pa.RecordBatch] = {}
         self._cached_bytes = 0
         self._worker_iterations = 0
@@ -201,7 +214,7 @@ class ShardStream(IterableDataset[Batch]):
 
     def iter_tables(self) -> Iterator[pa.Table]:
         """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short)."""
-        slot, readers = reader_slot()
+        slot, readers = reader_slot(self.ranks)
         epoch = self._current_epoch()
         rng = np.random.default_rng([self.seed, epoch, slot])
         units = self.units(slot, readers, epoch)

@@ -22,9 +22,7 @@ error unless ``allow_empty``.
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
-import platform
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -39,6 +37,7 @@ from goalnet_data.errors import GoalnetError
 from goalnet_data.features import compute_features
 from goalnet_data.goals import GoalStats
 from goalnet_data.pipeline.config import PipelineConfig
+from goalnet_data.pipeline.engine import Engine, LocalEngine
 from goalnet_data.pipeline.progress import Progress
 from goalnet_data.pipeline.rows import concat, feature_rows
 from goalnet_data.pipeline.source import SceneSource, SourceScene
@@ -108,13 +107,6 @@ def scene_table(source_scene: SourceScene, pipeline: PipelineConfig) -> tuple[pa
 
 # --- worker side ------------------------------------------------------------------------------------------
 
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(source: SceneSource, pipeline: PipelineConfig) -> None:
-    _WORKER["source"] = source
-    _WORKER["pipeline"] = pipeline
-
 
 def _serialize(table: pa.Table) -> bytes:
     sink = pa.BufferOutputStream()
@@ -128,10 +120,10 @@ def _deserialize(data: bytes) -> pa.Table:
     return pa.ipc.open_stream(pa.py_buffer(data)).read_all()
 
 
-def _process(key: str) -> tuple[str, bytes | None, dict[str, int], str, dict[str, Any] | None]:
+def process_scene(
+    source: SceneSource, pipeline: PipelineConfig, key: str
+) -> tuple[str, bytes | None, dict[str, int], str, dict[str, Any] | None]:
     """Worker: (key, Arrow stream bytes or None, stats counters, error message, ingest report)."""
-    source: SceneSource = _WORKER["source"]
-    pipeline: PipelineConfig = _WORKER["pipeline"]
     try:
         loaded = source.load(key)
         table, stats = scene_table(loaded, pipeline)
@@ -140,15 +132,11 @@ def _process(key: str) -> tuple[str, bytes | None, dict[str, int], str, dict[str
     return key, _serialize(table), stats.to_dict(), "", loaded.report
 
 
-def _results(keys: list[str], source: SceneSource, pipeline: PipelineConfig, workers: int) -> Iterator[Any]:
-    if workers <= 1:
-        _init_worker(source, pipeline)
-        for key in keys:
-            yield _process(key)
-        return
-    ctx = multiprocessing.get_context("fork" if platform.system() == "Linux" else "spawn")
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(source, pipeline), maxtasksperchild=50) as pool:
-        yield from pool.imap(_process, keys, chunksize=1)
+def _results(
+    keys: list[str], source: SceneSource, pipeline: PipelineConfig, workers: int, engine: Engine | None
+) -> Iterator[Any]:
+    """Scene results in key order, from ``engine`` (default: the local pool of ``workers``)."""
+    return (engine or LocalEngine(workers)).map_scenes(process_scene, keys, source, pipeline)
 
 
 # --- parent side ------------------------------------------------------------------------------------------
@@ -192,6 +180,7 @@ def build_dataset(
     progress: bool = False,
     allow_empty: bool = False,
     stage_dir: str | Path | None = None,
+    engine: Engine | None = None,
 ) -> BuildResult:
     """Build a dataset directory from ``source``.
 
@@ -206,6 +195,8 @@ def build_dataset(
         progress: print a progress line on stderr.
         allow_empty: write a dataset even when no row was built.
         stage_dir: local staging directory for a URI ``out_dir`` (default: under the system temp directory).
+        engine: where scenes are computed (:mod:`goalnet_data.pipeline.engine`); default: a local pool of
+            ``workers``. Shards are byte-identical for every engine.
 
     Returns:
         :class:`BuildResult`.
@@ -222,7 +213,7 @@ def build_dataset(
     start = time.perf_counter()
     if "://" in str(out_dir):
         return _build_to_uri(source, str(out_dir), pipeline, workers, overwrite, strict, progress, allow_empty,
-                             stage_dir, start)  # fmt: skip
+                             stage_dir, start, engine)  # fmt: skip
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise BuildRefusedError(f"{out}: exists and is not a directory; --out must be a directory")
@@ -232,7 +223,7 @@ def build_dataset(
         out.mkdir(parents=True, exist_ok=True)
         with BuildLock(out):
             return _build_locked(source, out, pipeline, description, fingerprint, workers, overwrite, strict,
-                                 progress, allow_empty, start)  # fmt: skip
+                                 progress, allow_empty, start, engine)  # fmt: skip
     except OSError as exc:
         raise DatasetWriteError(
             f"{out}: the build stopped: {exc.strerror or exc} ({exc.filename or out}); nothing was published; "
@@ -251,6 +242,7 @@ def _build_to_uri(
     allow_empty: bool,
     stage_dir: str | Path | None,
     start: float,
+    engine: Engine | None,
 ) -> BuildResult:
     location = DatasetLocation.from_uri(uri)
     fingerprint = build_fingerprint(source.describe(), pipeline)
@@ -268,7 +260,7 @@ def _build_to_uri(
             f"{existing.build_fingerprint[:19]}, this one {fingerprint[:19]}); pass --overwrite to replace it"
         )
     stage = Path(stage_dir) if stage_dir is not None else default_stage(uri)
-    local = build_dataset(source, stage, pipeline, workers, True, strict, progress, allow_empty)
+    local = build_dataset(source, stage, pipeline, workers, True, strict, progress, allow_empty, engine=engine)
     manifest = publish(stage, location, overwrite)
     return _result(uri, manifest, False, time.perf_counter() - start, local.resumed_shards)
 
@@ -285,6 +277,7 @@ def _build_locked(
     progress: bool,
     allow_empty: bool,
     start: float,
+    engine: Engine | None,
 ) -> BuildResult:
     existing: Manifest | None = None
     if (out / MANIFEST_NAME).exists():
@@ -319,7 +312,7 @@ def _build_locked(
     bar = Progress(len(keys), enabled=progress, done=len(keys) - len(remaining))
     current: OpenShard | None = None
     try:
-        for key, data, counters, error, report in _results(remaining, source, pipeline, workers):
+        for key, data, counters, error, report in _results(remaining, source, pipeline, workers, engine):
             if current is None:
                 current = writer.open_shard()
             current.covered.append(key)

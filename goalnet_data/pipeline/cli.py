@@ -23,6 +23,18 @@ def register(sub: Any) -> None:
     p.add_argument("--stage", default=None, help="local staging directory for a URI --out (default: system temp)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument(
+        "--engine",
+        default="local",
+        choices=["local", "ray"],
+        help="local: a process pool (default); ray: one Ray task per scene (pip install 'goalnet[ray]')",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster to join (auto, host:6379, ray://host:10001; default: a private local Ray, --workers CPUs)",
+    )
+    p.add_argument(
         "--pipeline", default=None, help="pipeline name in pipelines/ or a TOML file (default: goalnet-paper)"
     )
     p.add_argument("--overwrite", action="store_true", help="replace a dataset built with another config")
@@ -69,6 +81,7 @@ def _fail(message: str) -> int:
 def _build(args: argparse.Namespace) -> int:
     from goalnet_data.pipeline.build import build_dataset, default_workers
     from goalnet_data.pipeline.config import load_pipeline
+    from goalnet_data.pipeline.engine import make_engine
 
     try:
         check_out_dir(args.out)
@@ -78,6 +91,7 @@ def _build(args: argparse.Namespace) -> int:
         workers = args.workers if args.workers is not None else default_workers()
         if workers < 1:
             return _fail(f"--workers must be >= 1, got {workers}")
+        engine = make_engine(args.engine, workers, args.ray_address)
         result = build_dataset(
             source,
             args.out,
@@ -88,6 +102,7 @@ def _build(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             allow_empty=args.allow_empty,
             stage_dir=args.stage,
+            engine=engine,
         )
     except (GoalnetError, ValueError) as exc:
         return _fail(str(exc))

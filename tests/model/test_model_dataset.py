@@ -12,8 +12,8 @@ import torch
 from torch.utils.data import DataLoader
 
 from goalnet_data.errors import SchemaVersionError
-from goalnet_data.shards.verify import DatasetIntegrityError
 from goalnet_data.shards.dataset import open_dataset
+from goalnet_data.shards.verify import DatasetIntegrityError
 from goalnet_model import GoalNetDataset, collate
 from goalnet_model.batch import Batch, batch_from_arrow
 from goalnet_model.config import BevConfig
