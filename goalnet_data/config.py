@@ -156,6 +156,41 @@ class RasterConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class MapContextConfig:
+    """The per-row local map window (not in the paper; App. B.2's baselines see a 40 m x 40 m crop).
+
+    The window is an actor-frame box ``-behind_m <= x <= ahead_m``, ``|y| <= half_width_m``; it contains the
+    baselines' default BEV window (``goalnet_model.config.BevConfig``: 48 m square, 36 m ahead) with margin, so a
+    BEV of that size or smaller is drawn from the stored context alone.
+
+    Attributes:
+        ahead_m: window extent in front of the actor.
+        behind_m: extent behind it.
+        half_width_m: extent to each side.
+        lane_spacing_m: lane centerlines are resampled at this arc-length spacing (their end points kept) ...
+        lane_tolerance_m: ... then simplified (Douglas-Peucker): resampled points whose removal keeps the
+            polyline within this distance of them are dropped, so straight stretches cost two points (0 keeps
+            every resampled point).
+        quantum_m: stored map and neighbour-history coordinates are rounded to multiples of this (a power of two,
+            exact in float32, so the columns compress about twice as well; 0 disables).
+    """
+
+    ahead_m: float = 40.0
+    behind_m: float = 16.0
+    half_width_m: float = 28.0
+    lane_spacing_m: float = 2.0
+    lane_tolerance_m: float = 0.05
+    quantum_m: float = 1.0 / 64.0
+
+    def __post_init__(self) -> None:
+        """Check ranges."""
+        if not (self.ahead_m > 0 and self.behind_m >= 0 and self.half_width_m > 0 and self.lane_spacing_m > 0):
+            raise ValueError(f"MapContextConfig: extents > 0 (behind_m >= 0) and lane_spacing_m > 0 required: {self}")
+        if self.lane_tolerance_m < 0 or self.quantum_m < 0:
+            raise ValueError(f"MapContextConfig: lane_tolerance_m and quantum_m must be >= 0: {self}")
+
+
+@dataclasses.dataclass(frozen=True)
 class FeatureConfig:
     """Everything the per-actor features depend on. Passed whole; hashed into build fingerprints."""
 
@@ -164,6 +199,7 @@ class FeatureConfig:
     timing: TimingConfig = dataclasses.field(default_factory=TimingConfig)
     labels: LabelConfig = dataclasses.field(default_factory=LabelConfig)
     raster: RasterConfig = dataclasses.field(default_factory=RasterConfig)
+    map_context: MapContextConfig = dataclasses.field(default_factory=MapContextConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (Enums by name)."""

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from goalnet_data.config import FeatureConfig
+from goalnet_data.config import FeatureConfig, MapContextConfig
 from goalnet_data.geometry.frenet import path_from_world
 from goalnet_data.goals import GoalPaths, GoalStats, propose_goals
 from goalnet_data.kinematics import AgentStates, estimate_states
@@ -48,6 +48,10 @@ class FrameFeatures:
         rasters: (P, 8, 80, 4) float32.
         neighbors: :class:`Neighbors`, the closest other actors drawn in the rasters.
         goal_stats: goal-proposal counters of this frame.
+        neighbors_history_xy: (A, K, H + 1, 2) the neighbours' world positions over the history window.
+        neighbors_history_valid: (A, K, H + 1), False in unfilled neighbour slots.
+        map_context: the window of the rows' map context (:mod:`goalnet_data.map_context`, filled by the
+            row builder from the scene).
     """
 
     frames: IntArray
@@ -66,23 +70,17 @@ class FrameFeatures:
     rasters: NDArray[np.float32]
     neighbors: Neighbors
     goal_stats: GoalStats
+    neighbors_history_xy: Array
+    neighbors_history_valid: NDArray[np.bool_]
+    map_context: MapContextConfig
 
 
 def _subset(states: AgentStates, idx: IntArray) -> AgentStates:
     return AgentStates(**{f.name: getattr(states, f.name)[idx] for f in dataclasses.fields(AgentStates)})
 
 
-def closest_neighbors(states: AgentStates, targets: IntArray, k: int) -> Neighbors:
-    """The k actors closest to each target (box centres, current frame), excluding the target itself.
-
-    Args:
-        states: states of all A agents of the scene at the frame.
-        targets: (A',) target agent indices.
-        k: slots per target.
-
-    Returns:
-        :class:`Neighbors` with (A', k) arrays; unfilled slots invalid.
-    """
+def closest_neighbor_indices(states: AgentStates, targets: IntArray, k: int) -> tuple[IntArray, NDArray[np.bool_]]:
+    """Agent indices (A', k) of the k actors closest to each target (box centres), and which slots are filled."""
     n_t = len(targets)
     cand = np.flatnonzero(states.valid)
     out_idx = np.zeros((n_t, k), dtype=np.int64)
@@ -97,15 +95,32 @@ def closest_neighbors(states: AgentStates, targets: IntArray, k: int) -> Neighbo
         part, part_d = np.take_along_axis(part, order, axis=1), np.take_along_axis(part_d, order, axis=1)
         out_idx[:, :kk] = cand[part]
         ok[:, :kk] = np.isfinite(part_d)
-    speed = states.speed
+    return out_idx, ok
+
+
+def _neighbors_at(states: AgentStates, out_idx: IntArray, ok: NDArray[np.bool_]) -> Neighbors:
     return Neighbors(
         xy=np.where(ok[..., None], states.xy[out_idx], 0.0),
         yaw=np.where(ok, states.yaw[out_idx], 0.0),
-        speed=np.where(ok, speed[out_idx], 0.0),
+        speed=np.where(ok, states.speed[out_idx], 0.0),
         length=np.where(ok, states.length[out_idx], 0.0),
         width=np.where(ok, states.width[out_idx], 0.0),
         valid=ok,
     )
+
+
+def closest_neighbors(states: AgentStates, targets: IntArray, k: int) -> Neighbors:
+    """The k actors closest to each target (box centres, current frame), excluding the target itself.
+
+    Args:
+        states: states of all A agents of the scene at the frame.
+        targets: (A',) target agent indices.
+        k: slots per target.
+
+    Returns:
+        :class:`Neighbors` with (A', k) arrays; unfilled slots invalid.
+    """
+    return _neighbors_at(states, *closest_neighbor_indices(states, targets, k))
 
 
 def _concat_states(parts: list[AgentStates]) -> AgentStates:
@@ -161,13 +176,16 @@ def compute_features(
     # per frame: states of everyone (for the targets and their neighbours)
     state_parts: list[AgentStates] = []
     nb_parts: list[Neighbors] = []
+    nb_index: list[IntArray] = []
     if (np.diff(row_frame) < 0).any():
         raise ValueError("compute_features: rows must be sorted by frame")
     for fr in np.unique(row_frame).tolist():
         sel = row_agent[row_frame == fr]
         all_states = estimate_states(tracks, fr, cfg.kinematics)
         state_parts.append(_subset(all_states, sel))
-        nb_parts.append(closest_neighbors(all_states, sel, cfg.raster.num_neighbors))
+        idx, ok = closest_neighbor_indices(all_states, sel, cfg.raster.num_neighbors)
+        nb_parts.append(_neighbors_at(all_states, idx, ok))
+        nb_index.append(idx)
     if state_parts:
         states, neighbors = _concat_states(state_parts), _concat_neighbors(nb_parts)
     else:
@@ -177,6 +195,11 @@ def compute_features(
     ts = tracks.timestamps_us[row_frame] if len(row_frame) else np.zeros(0, np.int64)
     hist_xy, hist_ok = history_window(tracks, row_agent, row_frame, timing)
     fut_xy, fut_ok = future_window(tracks, row_agent, row_frame, timing)
+    k_nb = cfg.raster.num_neighbors
+    nb_idx = np.concatenate(nb_index) if nb_index else np.zeros((len(row_agent), k_nb), np.int64)
+    nb_hist_xy, nb_hist_ok = history_window(tracks, nb_idx.reshape(-1), np.repeat(row_frame, k_nb), timing)
+    nb_hist_ok = nb_hist_ok.reshape(len(row_agent), k_nb, -1) & neighbors.valid[..., None]
+    nb_hist_xy = np.where(nb_hist_ok[..., None], nb_hist_xy.reshape(len(row_agent), k_nb, -1, 2), 0.0)
     rollout = kinematic_rollout(
         states.xy, states.velocity, states.acceleration, timing.rollout_steps, timing.future_step_s
     )
@@ -226,6 +249,9 @@ def compute_features(
         rasters=rasters,
         neighbors=neighbors,
         goal_stats=stats,
+        neighbors_history_xy=nb_hist_xy,
+        neighbors_history_valid=nb_hist_ok,
+        map_context=cfg.map_context,
     )
 
 

@@ -8,8 +8,10 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from goalnet_data.config import MapContextConfig
 from goalnet_data.features import FrameFeatures
 from goalnet_data.geometry.transforms import actor_from_world, wrap_angle
+from goalnet_data.map_context import MapContextBuilder, quantize
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.scene import Scene
 from goalnet_data.shards import schema as S
@@ -22,6 +24,19 @@ def _rotate(vec: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.fl
     """World vectors (A, 2) into the actor frame of headings (A,)."""
     c, s = np.cos(yaw), np.sin(yaw)
     return np.stack([c * vec[:, 0] + s * vec[:, 1], -s * vec[:, 0] + c * vec[:, 1]], axis=-1)
+
+
+_BUILDER: list[tuple[Scene, MapContextConfig, MapContextBuilder]] = []
+"""The last scene's prepared map (a build calls :func:`feature_rows` many times per scene)."""
+
+
+def map_context_builder(scene: Scene, config: MapContextConfig) -> MapContextBuilder:
+    """The scene's :class:`MapContextBuilder`, reused while the same scene object is being written."""
+    if _BUILDER and _BUILDER[0][0] is scene and _BUILDER[0][1] == config:
+        return _BUILDER[0][2]
+    builder = MapContextBuilder(scene, config)
+    _BUILDER[:] = [(scene, config, builder)]
+    return builder
 
 
 def feature_rows(
@@ -59,6 +74,9 @@ def feature_rows(
     lane_ids = pa.array([g.lane_ids_of(p, scene.lanes) for p in range(g.num_paths)], type=pa.list_(pa.string()))
     names = [AgentCategory(int(c)).name for c in tracks.category[f.agents]]
     po = g.path_offsets
+    nb_hist = actor_from_world(f.neighbors_history_xy.reshape(n, -1, 2), pose).reshape(f.neighbors_history_xy.shape)
+    nb_past_ok = f.neighbors_history_valid[:, :, :-1]
+    nb_past = np.where(nb_past_ok[..., None], nb_hist[:, :, :-1] - nb_xy[:, :, None], 0.0)
     columns: dict[str, pa.Array] = {
         "scene_id": pa.array([scene.scene_id] * n, pa.string()),
         "sample_id": pa.array(list(sample_ids), pa.string()),
@@ -92,6 +110,8 @@ def feature_rows(
         "neighbors_size": fixed_tensor(np.stack([nb.length, nb.width], axis=-1).astype(np.float32), _F32),
         "neighbors_speed": fixed_tensor(nb.speed.astype(np.float32), _F32),
         "neighbors_valid": fixed_tensor(nb.valid, pa.bool_()),
+        "neighbors_past_xy": fixed_tensor(quantize(nb_past, f.map_context), _F32),
+        "neighbors_past_valid": fixed_tensor(nb_past_ok, pa.bool_()),
         "num_goals": pa.array(np.diff(po).astype(np.int32)),
         "goal_paths_xy": ragged_tensor(actor_from_world(g.points, path_pose).astype(np.float32), po, _F32),
         "goal_paths_valid": ragged_tensor(g.valid, po, pa.bool_()),
@@ -108,6 +128,7 @@ def feature_rows(
         "future_displacement_m": pa.array(displacement.astype(np.float32)),
         "label_valid": pa.array(f.labels.label_valid),
     }
+    columns.update(map_context_builder(scene, f.map_context).columns(pose, f.timestamps_us))
     schema = S.arrow_schema()
     return pa.RecordBatch.from_arrays([columns[c.name] for c in S.COLUMNS], schema=schema)
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+from numpy.typing import NDArray
+
 from goalnet_data.map.controls import StopLine, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene.tracks import AgentTracks
@@ -20,6 +23,9 @@ class Scene:
         lanes: :class:`LaneGraph`.
         stop_lines: stop lines of the map (all of them or those near the scene).
         traffic_lights: traffic lights with their states over the scene.
+        crosswalks: crosswalk polygons, each (M, 2) float64 world vertices, M >= 3 (empty when the source has
+            none or does not read them).
+        drivable_areas: drivable-area polygons, likewise.
     """
 
     scene_id: str
@@ -28,11 +34,19 @@ class Scene:
     lanes: LaneGraph
     stop_lines: tuple[StopLine, ...] = ()
     traffic_lights: tuple[TrafficLight, ...] = ()
+    crosswalks: tuple[NDArray[np.float64], ...] = ()
+    drivable_areas: tuple[NDArray[np.float64], ...] = ()
 
     def __post_init__(self) -> None:
-        """Check that traffic lights name lanes of the graph."""
+        """Check that traffic lights name lanes of the graph and that polygons are (M >= 3, 2) and finite."""
         object.__setattr__(self, "stop_lines", tuple(self.stop_lines))
         object.__setattr__(self, "traffic_lights", tuple(self.traffic_lights))
+        for name in ("crosswalks", "drivable_areas"):
+            polys = tuple(np.asarray(p, dtype=np.float64) for p in getattr(self, name))
+            for i, p in enumerate(polys):
+                if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3 or not np.isfinite(p).all():
+                    raise ValueError(f"scene {self.scene_id}: {name}[{i}] must be finite (M >= 3, 2), got {p.shape}")
+            object.__setattr__(self, name, polys)
         ids = set(self.lanes.lane_ids)
         for light in self.traffic_lights:
             missing = [lid for lid in light.lane_ids if lid not in ids]

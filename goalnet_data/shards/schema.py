@@ -24,7 +24,7 @@ import pyarrow as pa
 from goalnet_data.errors import SchemaVersionError
 
 SCHEMA_NAME = "goalnet.actor_sample"
-SCHEMA_VERSION = "1.0.0"
+SCHEMA_VERSION = "1.1.0"
 METADATA_KEY = b"goalnet"
 
 HISTORY_POINTS = 5  # 2 s at 2 Hz plus the current position
@@ -100,6 +100,17 @@ COLUMNS: tuple[Column, ...] = (
     Column("neighbors_size", tensor(F32, (NEIGHBORS, 2)), "their box [length_m, width_m]"),
     Column("neighbors_speed", tensor(F32, (NEIGHBORS,)), "their speeds, m/s"),
     Column("neighbors_valid", tensor(pa.bool_(), (NEIGHBORS,)), "slot filled"),
+    Column(
+        "neighbors_past_xy",
+        tensor(F32, (NEIGHBORS, HISTORY_POINTS - 1, 2)),
+        "their past positions at 2 Hz (t - 2 s .. t - 0.5 s, oldest first) minus their current neighbors_xy, "
+        "actor frame, m (0 where invalid; relative, so still actors compress to nothing)",
+    ),
+    Column(
+        "neighbors_past_valid",
+        tensor(pa.bool_(), (NEIGHBORS, HISTORY_POINTS - 1)),
+        "their past point observed (all False in an unfilled slot)",
+    ),
     # goals (N per row)
     Column("num_goals", pa.int32(), "N, number of goal paths (may be 0)"),
     Column("goal_paths_xy", ragged(tensor(F32, (GOAL_POINTS, 2))), "goal paths, point j at along-track j m"),
@@ -128,6 +139,28 @@ COLUMNS: tuple[Column, ...] = (
     ),
     Column("goal_followed", ragged(pa.bool_()), "auto-label: the actor follows this path (App. A.1)"),
     Column("target_probs", ragged(F32), "target spatial distribution, N goals then the goal-free mode"),
+    # local map context (goalnet_data.map_context): the map inside the MapContextConfig window, clipped to it
+    Column(
+        "map_lane_xy",
+        ragged(ragged(tensor(F32, (2,)))),
+        "lane centerlines inside the window, resampled (MapContextConfig.lane_spacing_m), each >= 2 points",
+    ),
+    Column("map_lane_ids", ragged(pa.string()), "lane id of each map lane (repeated for a lane cut in pieces)"),
+    Column("map_lane_type", ragged(pa.int8()), "goalnet_data.map.lane_graph.LaneType value of each map lane"),
+    Column("map_lane_is_intersection", ragged(pa.bool_()), "map lane lies in an intersection (False: unknown)"),
+    Column(
+        "map_lane_light",
+        ragged(pa.int8()),
+        "LightState value of the lights controlling each map lane at the sample (most restrictive; UNKNOWN: none)",
+    ),
+    Column(
+        "map_control_xy",
+        ragged(tensor(F32, (2, 2))),
+        "traffic controls as segment end points (stop lines; signs and lights as degenerate segments)",
+    ),
+    Column("map_control_kind", ragged(pa.int8()), "goalnet_data.map_context.ControlKind value of each control"),
+    Column("map_polygon_xy", ragged(ragged(tensor(F32, (2,)))), "crosswalk / drivable-area polygons, >= 3 vertices"),
+    Column("map_polygon_kind", ragged(pa.int8()), "goalnet_data.map_context.PolygonKind value of each polygon"),
     # selection flags (App. B.1), so filters apply on read
     Column("is_parked", pa.bool_(), "parked at the sample (excluded from training and evaluation)"),
     Column("has_full_future", pa.bool_(), "all 12 future points observed (training needs 6 s of future)"),
