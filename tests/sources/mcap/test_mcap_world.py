@@ -18,7 +18,7 @@ synthetic_world = pytest.importorskip("goalnet_data.sources.synthetic.world")
 nuscenes_writer = pytest.importorskip("goalnet_data.sources.synthetic.nuscenes_writer")
 nuscenes_source = pytest.importorskip("goalnet_data.sources.nuscenes.build_source")
 
-SKIP = {"scene_id", "sample_id", "split", "frame_index", "goal_rasters"}
+SKIP = {"scene_id", "sample_id", "split", "frame_index", "goal_rasters", "map_lane_light"}
 LIGHT_CHANNELS = 5  # raster channels 5..7 are light states: the MCAP logs carry the simulated ones
 
 
@@ -65,6 +65,9 @@ def test_mcap_of_a_world_builds_the_samples_of_its_nuscenes_build(world: Path) -
     lit_a = sum(float(np.asarray(r["goal_rasters"])[:, 7].sum()) for r in a.values() if r["num_goals"])
     lit_b = sum(float(np.asarray(r["goal_rasters"])[:, 5:].sum()) for r in b.values() if r["num_goals"])
     assert lit_a == lit_b
+    # per-lane light states likewise: UNKNOWN everywhere in the nuScenes build, the simulated states in the MCAP one
+    assert all(v == 0 for r in a.values() for v in r["map_lane_light"])
+    assert any(v != 0 for r in b.values() for v in r["map_lane_light"])
 
 
 def test_nuscenes2mcap_variant_builds_with_map_root(world: Path) -> None:
