@@ -6,7 +6,10 @@ Usage::
 
 Without ``--shards`` it builds toy shards (goalnet_data.testing.ToySource) in a temporary directory. The
 requirement checked: data loading is at least 10x the training step throughput (``loader / train``), per model
-family (GoalNet reads path rasters; the baselines also rasterize the BEV image in the loader).
+family (GoalNet reads path rasters; the baselines also rasterize the BEV image in the loader). It also times the
+map BEV rasterization alone (``bev_map_raster_only_samples_per_s_cpu``, process CPU time on one thread, target
+>= 10k per core) and batch assembly without BEV, with the map BEV and with the older goal-path-only BEV, in the
+same run (the goal-path raster's own rate is derived from the last two).
 """
 
 from __future__ import annotations
@@ -15,15 +18,19 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+import pyarrow as pa
 import torch
 
 from goalnet_data.pipeline.build import build_dataset
 from goalnet_data.pipeline.config import BuildOptions, PipelineConfig
+from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.testing import ToySource
-from goalnet_model.batch import Batch
-from goalnet_model.config import ModelConfig, ModelKind
+from goalnet_model.batch import Batch, batch_from_arrow
+from goalnet_model.bev import map_bev_rasters
+from goalnet_model.config import BevConfig, ModelConfig, ModelKind
 from goalnet_model.loader import Selection, ShardStream, make_loader
 from goalnet_model.models import build_model
 
@@ -43,6 +50,19 @@ def loader_rate(uri: str, batch_size: int, bev: bool, workers: int, cached: bool
     for b in loader:
         rows += len(b)
     return rows / (time.perf_counter() - t0)
+
+
+def cpu_rate(uri: str, batch_size: int, draw: Callable[[pa.RecordBatch], object], repeats: int = 5) -> float:
+    """Rows/s of ``draw`` over 16 record batches (process CPU time, median over ``repeats`` passes)."""
+    tables = [t for t in open_dataset(uri).read_all().to_batches(batch_size) if t.num_rows == batch_size][:16]
+    draw(tables[0])
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        for t in tables:
+            draw(t)
+        times.append(time.process_time() - t0)
+    return len(tables) * batch_size / sorted(times)[len(times) // 2]
 
 
 def train_rate(batches: list[Batch], kind: ModelKind, modes: int, device: torch.device) -> float:
@@ -110,6 +130,18 @@ def main() -> None:
             for cached in (False, True):
                 key = f"loader_samples_per_s{'_bev' if bev else ''}{'_cached' if cached else ''}"
                 results[key] = round(loader_rate(uri, args.batch_size, bev, args.workers, cached), 1)
+        bev_cfg, legacy = ModelConfig().bev, BevConfig(map_context=False)
+        rates = {
+            "bev_map_raster_only": cpu_rate(uri, args.batch_size, lambda t: map_bev_rasters(bev_cfg, t)),
+            "batch_no_bev": cpu_rate(uri, args.batch_size, batch_from_arrow),
+            "batch_map_bev": cpu_rate(uri, args.batch_size, lambda t: batch_from_arrow(t, bev_cfg)),
+            "batch_goal_path_bev": cpu_rate(uri, args.batch_size, lambda t: batch_from_arrow(t, legacy)),
+        }
+        for key, value in rates.items():
+            results[f"{key}_samples_per_s_cpu"] = round(value, 1)
+        results["bev_goal_path_raster_only_samples_per_s_cpu"] = round(
+            1 / (1 / rates["batch_goal_path_bev"] - 1 / rates["batch_no_bev"]), 1
+        )
         plain = list(ShardStream(uri, args.batch_size, Selection.TRAIN, shuffle=True))
         with_bev = list(ShardStream(uri, args.batch_size, Selection.TRAIN, shuffle=True, bev=ModelConfig().bev))
         for name, kind, modes in (

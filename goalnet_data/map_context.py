@@ -197,8 +197,11 @@ def _resample_lanes(lanes: LaneGraph, spacing_m: float, tolerance_m: float = 0.0
 Box = tuple[float, float, float, float]
 
 
-def _clip_segments(a: Array, b: Array, box: Box) -> tuple[Array, Array, NDArray[np.bool_]]:
-    """Liang-Barsky: segments a -> b (S, 2) against ``[x0, x1] x [y0, y1]``: ``(t0, t1, hit)`` each (S,)."""
+def clip_segments(a: Array, b: Array, box: Box) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Liang-Barsky: segments a -> b (S, 2) against ``[x0, x1] x [y0, y1]``: ``(t0, t1, hit)`` each (S,).
+
+    The clipped segment is ``a + t (b - a)`` for t in ``[t0, t1]``; ``hit`` is False where it misses the box.
+    """
     x0, x1, y0, y1 = box
     d = b - a
     p = np.stack([-d[:, 0], d[:, 0], -d[:, 1], d[:, 1]], axis=1)  # (S, 4)
@@ -310,7 +313,7 @@ class MapContextBuilder:
         p_row = row[pair]
         a = _to_actor(self.points[start], pose[p_row])
         b = _to_actor(self.points[start + 1], pose[p_row])
-        t0, t1, hit = _clip_segments(a, b, self.box)
+        t0, t1, hit = clip_segments(a, b, self.box)
         hit &= (t1 - t0) * np.hypot(*(b - a).T) > _MIN_PIECE_M
         k = np.flatnonzero(hit)
         pair_k, seg_k, t0k, t1k = pair[k], seg[k], t0[k], t1[k]
@@ -362,7 +365,7 @@ class MapContextBuilder:
         row, ctl = np.nonzero(d2 <= (self.reach_m + half[None, :]) ** 2)  # row-major: sorted by row
         a = _to_actor(self.control_world[ctl, 0], pose[row])
         b = _to_actor(self.control_world[ctl, 1], pose[row])
-        t0, t1, hit = _clip_segments(a, b, self.box)
+        t0, t1, hit = clip_segments(a, b, self.box)
         d = b - a
         seg = np.stack([a + t0[:, None] * d, a + t1[:, None] * d], axis=1)[hit]  # (C', 2, 2)
         offsets = np.searchsorted(row[hit], np.arange(n_rows + 1)).astype(np.int32)
@@ -539,6 +542,7 @@ def map_context_from_table(table: pa.Table | pa.RecordBatch, row: int) -> MapCon
 
 __all__ = [
     "ControlKind",
+    "clip_segments",
     "LightState",
     "MapContext",
     "MapContextBatch",

@@ -1,8 +1,10 @@
 """The paper's baselines (Sec. 4.2, App. B.2) over the same rows: MTP, MultiPath, CoverNet, and physics models.
 
 The learned baselines share one input representation (App. B.2): a CNN over the actor-centric BEV raster
-(:mod:`goalnet_model.bev`), its pooled features concatenated with the actor's state, then an MLP. They differ
-only in the output:
+(:mod:`goalnet_model.bev`: every lane in the window with its direction, intersection flag and light state,
+stop lines, stop / yield signs, lights, crosswalks and drivable area, the 20 closest actors' boxes, speeds and
+2 s histories, the actor's history and box; channels in :class:`goalnet_model.config.BevChannel`), its pooled
+features concatenated with the actor's state, then an MLP. They differ only in the output:
 
 - MTP (3 modes): regresses every mode; the loss trains only the mode closest to the ground truth (by ADE)
   and classifies it;

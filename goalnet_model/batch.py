@@ -18,7 +18,7 @@ from torch import Tensor
 
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.tensors import ragged_to_numpy, to_numpy
-from goalnet_model.bev import bev_rasters
+from goalnet_model.bev import bev_rasters, map_bev_rasters
 from goalnet_model.config import BevConfig
 
 STATE_FEATURES = 10
@@ -48,7 +48,8 @@ class Batch:
         target_goal: (B, N) target spatial probability of each goal (0 for padding).
         target_free: (B,) target probability of the goal-free mode.
         world_from_actor: (B, 3) float64 actor pose ``[x, y, yaw]`` in the world.
-        bev: (B, 4, P, P) actor-centric raster for the baselines, or None when not asked for.
+        bev: (B, C, P, P) actor-centric raster for the baselines (C = ``BevConfig.channels``), or None when not
+            asked for.
         scene_id: B scene ids.
         sample_id: B sample ids (nuScenes sample token).
         actor_id: B actor ids (nuScenes instance token).
@@ -179,7 +180,9 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
         "speed": fixed("neighbors_speed", (S.NEIGHBORS,)),
         "valid": fixed("neighbors_valid", (S.NEIGHBORS,)).astype(bool),
     }
-    if bev is not None:
+    if bev is not None and bev.map_context:
+        bev_image = torch.from_numpy(map_bev_rasters(bev, table))
+    elif bev is not None:
         bev_image = torch.from_numpy(
             bev_rasters(
                 bev,

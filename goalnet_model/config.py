@@ -32,24 +32,66 @@ class ModelKind(enum.Enum):
         return self in (ModelKind.MTP, ModelKind.MULTIPATH, ModelKind.COVERNET)
 
 
+class BevChannel(enum.IntEnum):
+    """Channels of the baselines' BEV raster (App. B.2: map, sign / signal and actor-history channels).
+
+    Drawn from each row's map context (``goalnet_data.map_context``) and actors; pixel values in [0, 1] unless
+    stated. Map: VEHICLE_LANE (vehicle and bus lane centerlines), LANE_COS / LANE_SIN (the lane's direction in
+    the actor frame on its centerline pixels, in [-1, 1]), INTERSECTION_LANE, BIKE_LANE, CROSSWALK and
+    DRIVABLE_AREA (filled polygons), STOP_LINE (stop lines of lights, crossings, turns). Signs and signals:
+    STOP_SIGN, YIELD_SIGN (their stop lines), RED_LIGHT, YELLOW_LIGHT, GREEN_LIGHT (the lanes their light
+    controls, in its state at the sample time), LIGHT (every light's position, whatever its state: nuScenes has
+    no states). Actors: NEIGHBOR_BOX (the 20 closest actors' boxes), NEIGHBOR_SPEED (their speed / 10 m/s),
+    NEIGHBOR_HISTORY (their 2 s past, polylines faded from 0.2 (t - 2 s) to 1.0 (now)), ACTOR_HISTORY (the
+    target's 2 s past, faded alike), ACTOR_BOX (the target, "the ego" of an actor-centric raster).
+    """
+
+    VEHICLE_LANE = 0
+    LANE_COS = 1
+    LANE_SIN = 2
+    INTERSECTION_LANE = 3
+    BIKE_LANE = 4
+    CROSSWALK = 5
+    DRIVABLE_AREA = 6
+    STOP_LINE = 7
+    STOP_SIGN = 8
+    YIELD_SIGN = 9
+    RED_LIGHT = 10
+    YELLOW_LIGHT = 11
+    GREEN_LIGHT = 12
+    LIGHT = 13
+    NEIGHBOR_BOX = 14
+    NEIGHBOR_SPEED = 15
+    NEIGHBOR_HISTORY = 16
+    ACTOR_HISTORY = 17
+    ACTOR_BOX = 18
+
+
+LEGACY_BEV_CHANNELS = 4
+"""Channels of the goal-path-only raster (``BevConfig.map_context = False``): goal paths, neighbour occupancy,
+neighbour speed / 10, actor history and box."""
+
+
 @dataclasses.dataclass(frozen=True)
 class BevConfig:
     """Actor-centric bird's-eye-view raster for the baselines (App. B.2, shrunk to train on CPU).
 
-    The paper crops a (64, 64) patch over 40 m x 40 m from a scene image with 8 map channels. The shards carry
-    no full map, so the raster draws what each row has: the goal paths (the lanes ahead of the actor), the
-    neighbours' boxes and speeds, and the actor's own history and box. Channels: 0 lanes, 1 neighbour
-    occupancy, 2 neighbour speed / 10 m/s, 3 actor history (faded) and box.
+    The paper crops a (64, 64) patch over 40 m x 40 m from a scene image with 8 map channels, 3 sign / signal
+    channels and a 2 s history of every actor. Here each row's stored map context is drawn: channels in
+    :class:`BevChannel`. ``map_context = False`` draws the older goal-path-only raster instead
+    (:data:`LEGACY_BEV_CHANNELS`; what the baselines saw before schema 1.1, kept to measure what the map adds).
 
     Attributes:
         size_px: image side, pixels.
         resolution_m: metres per pixel (not in the paper: 1 m keeps the image small on CPU).
         ahead_m: metres in front of the actor that the image covers (the rest lies behind it).
+        map_context: draw the map context (App. B.2's input); False: the goal-path-only raster.
     """
 
     size_px: int = 48
     resolution_m: float = 1.0
     ahead_m: float = 36.0
+    map_context: bool = True
 
     def __post_init__(self) -> None:
         """Check ranges."""
@@ -59,7 +101,7 @@ class BevConfig:
     @property
     def channels(self) -> int:
         """Number of raster channels."""
-        return 4
+        return len(BevChannel) if self.map_context else LEGACY_BEV_CHANNELS
 
 
 @dataclasses.dataclass(frozen=True)
