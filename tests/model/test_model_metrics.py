@@ -10,6 +10,7 @@ import pytest
 from goalnet_model.metrics import (
     MetricAccumulator,
     actor_metrics,
+    final_heading,
     ground_truth_path,
     is_turning,
     markdown_table,
@@ -92,21 +93,57 @@ def test_miss_rate_top_k_needs_every_top_mode_to_miss() -> None:
     assert m["min1_ade"] == pytest.approx(3.0) and m["min5_ade"] == pytest.approx(0.0)
 
 
-@pytest.mark.parametrize(("degrees", "turning"), [(9.0, False), (11.0, True), (-11.0, True), (0.0, False)])
+@pytest.mark.parametrize(
+    ("degrees", "turning"), [(9.0, False), (11.0, True), (-11.0, True), (0.0, False), (179.0, True)]
+)
 def test_turning_threshold_10_degrees(degrees: float, turning: bool) -> None:
-    gt = STRAIGHT.copy()
+    # straight for 8 m, then 4 m on the new heading: the 2 m chord at the end lies on the new heading
     a = math.radians(degrees)
-    gt[-1] = gt[-2] + [math.cos(a), math.sin(a)]
+    gt = STRAIGHT.copy()
+    gt[8:] = gt[7] + np.arange(1, 5)[:, None] * [math.cos(a), math.sin(a)]
     assert bool(is_turning(gt[None])[0]) is turning
 
 
-def test_turning_uses_the_last_motion_of_an_actor_that_stops() -> None:
-    gt = STRAIGHT.copy()
-    gt[6:] = [6.0, 0.0]  # stops after 6 steps
-    gt[5] = [5.0 + math.cos(0.5), math.sin(0.5)]  # its last move turns by ~29 degrees
-    gt[6:] = gt[5]
+def left_turn(radius_m: float = 10.0, speed_mps: float = 4.0) -> np.ndarray:
+    """A 90 degree left turn at constant speed, then straight north (hand-made track, 2 Hz)."""
+    s = speed_mps * 0.5 * STEPS
+    quarter = radius_m * math.pi / 2
+    on_arc = s <= quarter
+    th = np.minimum(s, quarter) / radius_m
+    x = np.where(on_arc, radius_m * np.sin(th), radius_m)
+    y = np.where(on_arc, radius_m * (1 - np.cos(th)), radius_m + (s - quarter))
+    return np.stack([x, y], axis=-1)
+
+
+def test_hand_made_tracks_app_d1() -> None:
+    rng = np.random.default_rng(0)
+    jitter = rng.normal(0.0, 0.05, (T, 2))  # 5 cm annotation noise
+    straight = STRAIGHT * 1.5
+    stops_straight = STRAIGHT.copy()
+    stops_straight[6:] = stops_straight[5]
+    stops_straight = stops_straight + jitter  # stopped at a light for 3 s: its last moves are pure noise
+    turn_then_stop = left_turn(speed_mps=6.0)
+    turn_then_stop[9:] = turn_then_stop[8]
+    lane_change = np.stack([STEPS * 2.0, 3.5 / (1 + np.exp(-(STEPS - 5.0)))], axis=-1)  # ends parallel to +x
+    never_moves = jitter * 0.2
+    creeps = np.stack([STEPS * 0.1, STEPS * 0.05], axis=-1)  # 1.3 m in 6 s, at 27 degrees: too short to count
+    tracks = np.stack([straight, stops_straight, left_turn(), turn_then_stop, lane_change, never_moves, creeps])
+    assert is_turning(tracks).tolist() == [False, False, True, True, False, False, False]
+    heading, known = final_heading(tracks)
+    assert heading[2] == pytest.approx(math.pi / 2, abs=1e-6) and known[:5].all() and not known[5:].any()
+    # the old rule (direction of the last segment longer than 5 cm) called the stopped actor turning
+    seg = np.diff(np.concatenate([np.zeros((1, 2)), stops_straight]), axis=0)
+    moving = np.hypot(seg[:, 0], seg[:, 1]) > 0.05
+    last = seg[np.flatnonzero(moving)[-1]]
+    assert abs(math.degrees(math.atan2(last[1], last[0]))) > 10.0
+
+
+def test_turning_chord_reaches_back_to_the_current_position() -> None:
+    gt = np.zeros((T, 2))
+    gt[:, 0] = np.linspace(0.2, 2.4, T)
+    gt[-1] = [2.4, 1.0]  # 2.6 m from the origin, 1 m to the left: the chord from the origin is at ~23 degrees
     assert bool(is_turning(gt[None])[0])
-    assert not bool(is_turning(np.zeros((1, T, 2)))[0])  # never moves: not turning
+    assert not bool(is_turning(gt[None], chord_m=3.0)[0])  # nothing 3 m away: heading unknown, not turning
 
 
 def test_ground_truth_path_is_resampled_every_10cm_with_the_end_point() -> None:
