@@ -10,8 +10,13 @@ features concatenated with the actor's state, then an MLP. They differ only in t
   and classifies it;
 - MultiPath (64 anchors from k-means on training futures): classifies the closest anchor and regresses the
   offsets from it (L1; the paper's Gaussian likelihood with fixed unit variance up to a constant);
-- CoverNet: classification over a fixed epsilon-coverage trajectory set built from the training futures,
-  no regression;
+- CoverNet: classification over a fixed epsilon-coverage trajectory set built from the training futures (or a
+  published set loaded from a file, ``ModelConfig.trajectory_set_path``), no regression;
+
+With ``ModelConfig.residual`` (the default) every model's output is an offset from the constant-velocity base:
+MTP regresses offsets from it, MultiPath's anchors and CoverNet's set are fitted to the training futures minus
+the base and added to each actor's base (:func:`goalnet_model.trajectory_sets.build_trajectory_set`), as GoalNet
+regresses offsets from constant-speed lane following.
 - constant velocity (nuscenes-devkit's ``ConstantVelocityHeading``: speed along the box heading) and constant
   velocity + yaw rate (devkit ``_constant_speed_and_yaw_rate``): one mode, no parameters.
 """
@@ -120,8 +125,14 @@ class MultiPath(Predictor):
         k, t = self.cfg.num_anchors, S.FUTURE_STEPS
         out = self.head(self.encoder(batch))  # (B, K + 2KT)
         offsets = out[:, k:].unflatten(-1, (k, t, 2)) * self.cfg.output_scale_m  # (B, K, T, 2)
-        anchors = self.anchors
-        return out[:, :k], anchors[None] + offsets
+        return out[:, :k], self.absolute_anchors(batch) + offsets
+
+    def absolute_anchors(self, batch: Batch) -> Tensor:
+        """(B, K, T, 2) anchors in the actor frame (residual anchors plus each actor's constant-velocity base)."""
+        anchors = self.anchors[None]
+        if self.cfg.residual:
+            return anchors + constant_speed_base(batch)[:, None]
+        return anchors.expand(len(batch), -1, -1, -1)
 
     def predict(self, batch: Batch) -> Prediction:
         """K = ``num_anchors`` trajectories."""
@@ -131,8 +142,7 @@ class MultiPath(Predictor):
     def loss(self, batch: Batch) -> LossOutput:
         """CE to the closest anchor (by ADE) plus the L1 of that anchor's regressed trajectory."""
         logits, traj = self.forward(batch)
-        anchors = self.anchors
-        best = ade(anchors[None], batch.future_xy[:, None]).argmin(-1)  # (B,)
+        best = ade(self.absolute_anchors(batch), batch.future_xy[:, None]).argmin(-1)  # (B,)
         chosen = traj[torch.arange(len(best)), best]  # (B, T, 2)
         err = (chosen - batch.future_xy).abs()
         reg = (err[..., 0] + self.cfg.cross_track_weight * err[..., 1]).mean(-1)  # (B,)
@@ -156,20 +166,22 @@ class CoverNet(Predictor):
         )
         self.head = nn.Linear(self.encoder.out_features, k)
 
+    def members(self, batch: Batch) -> Tensor:
+        """(B, K, T, 2) the set in each actor's frame (residual members plus the base; a published set as is)."""
+        traj = self.trajectory_set[None]
+        if self.cfg.residual and not self.cfg.trajectory_set_path:
+            return traj + constant_speed_base(batch)[:, None]
+        return traj.expand(len(batch), -1, -1, -1)
+
     def predict(self, batch: Batch) -> Prediction:
         """K = set size trajectories (the set itself), probabilities from the classifier."""
         logits = self.head(self.encoder(batch))  # (B, K)
-        traj = self.trajectory_set
-        b = logits.shape[0]
-        return Prediction(
-            traj[None].expand(b, -1, -1, -1), logits.softmax(-1), torch.ones_like(logits, dtype=torch.bool)
-        )
+        return Prediction(self.members(batch), logits.softmax(-1), torch.ones_like(logits, dtype=torch.bool))
 
     def loss(self, batch: Batch) -> LossOutput:
         """CE to the set member closest to the ground truth (mean L2, as nuscenes-devkit's lattice loss)."""
         logits = self.head(self.encoder(batch))
-        traj = self.trajectory_set
-        best = ade(traj[None], batch.future_xy[:, None]).argmin(-1)  # (B,)
+        best = ade(self.members(batch), batch.future_xy[:, None]).argmin(-1)  # (B,)
         cls = F.cross_entropy(logits, best)
         return LossOutput(cls, {"cls": float(cls.detach())})
 

@@ -117,15 +117,27 @@ class ModelConfig:
             a global max would drop where along the path a stop line or an actor is).
         cross_track_weight: gamma > 1 of the regression loss (Sec. 3.6; the value is not in the paper).
         regression_weight: weight of the regression loss against the classification loss (not in the paper).
-        residual: heads regress offsets from constant-speed motion ``(v t, 0)`` in each mode's frame: along the
-            goal path for goal modes (lane following at the current speed), along the heading for the goal-free
-            mode and for MTP (constant velocity). Not in the paper, which regresses the trajectory directly; the
-            same outputs, much easier to fit with small models.
+        residual: every model's output is an offset from constant-speed motion ``(v t, 0)`` in each mode's frame:
+            GoalNet's goal modes along their goal path (lane following at the current speed), its goal-free mode
+            and MTP along the heading (constant velocity); MultiPath's anchors and CoverNet's set are built from
+            and added to the constant-velocity base too (so all four share one parameterisation). False: every
+            model predicts the trajectory directly, as in the paper. Not in the paper; the same outputs, much
+            easier to fit with small models.
         output_scale_m: head outputs are multiplied by this (keeps the last layer's outputs near unit scale).
         input_scale_m: positions fed to the networks are divided by this.
         mtp_modes: MTP modes (Sec. 4.2: 3).
         num_anchors: MultiPath anchors from k-means (Sec. 4.2: 64), or the CoverNet set size once built.
-        covernet_epsilon_m: CoverNet's coverage tolerance epsilon (max pointwise distance), metres.
+        covernet_epsilon_m: CoverNet's coverage tolerance epsilon (max pointwise distance), metres (the paper's
+            nuScenes set of 2206 trajectories is the devkit's epsilon = 2 m set).
+        trajectory_set_path: CoverNet only: load a published fixed trajectory set from this file instead of
+            building one from the training futures (format in
+            :func:`goalnet_model.trajectory_sets.load_trajectory_set`); its members are used as they are, absolute
+            (not offsets from the constant-speed base).
+        path_rasters: GoalNet ablation (Table 3): False drops the path rasters (goal nodes carry no raster features).
+        rollout_edges: GoalNet ablation (Table 3): False drops the path edge features (the rollout in each path frame).
+        path_frame: GoalNet ablation (Table 3): False represents each goal's edge input and output in the actor
+            frame instead of its path frame: the edge carries the rollout in the actor frame and the goal path
+            (every 8th point, actor frame), and the goal modes regress actor-frame trajectories.
         bev: the baselines' raster.
     """
 
@@ -142,6 +154,10 @@ class ModelConfig:
     mtp_modes: int = 3
     num_anchors: int = 64
     covernet_epsilon_m: float = 2.0
+    trajectory_set_path: str | None = None
+    path_rasters: bool = True
+    rollout_edges: bool = True
+    path_frame: bool = True
     bev: BevConfig = dataclasses.field(default_factory=BevConfig)
 
     def __post_init__(self) -> None:
@@ -154,10 +170,24 @@ class ModelConfig:
             raise ValueError(f"ModelConfig: covernet_epsilon_m, output_scale_m, input_scale_m > 0 required: {self}")
 
     @property
+    def ablation_suffix(self) -> str:
+        """`` (no path rasters)`` etc. for a GoalNet ablation; empty for the full model."""
+        off = [
+            name
+            for name, on in (
+                ("no path rasters", self.path_rasters),
+                ("no rollout edges", self.rollout_edges),
+                ("actor frame", self.path_frame),
+            )
+            if not on
+        ]
+        return f" ({', '.join(off)})" if off else ""
+
+    @property
     def display_name(self) -> str:
         """Name as the paper's tables write it."""
         names = {
-            ModelKind.GOALNET: f"GoalNet-{self.temporal_modes}T",
+            ModelKind.GOALNET: f"GoalNet-{self.temporal_modes}T{self.ablation_suffix}",
             ModelKind.MTP: "MTP",
             ModelKind.MULTIPATH: "MultiPath",
             ModelKind.COVERNET: "CoverNet",

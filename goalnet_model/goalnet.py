@@ -7,6 +7,10 @@
 - edge heads: goal-based spatial score, M temporal scores and M trajectories in the path frame;
   actor head: the goal-free spatial score, M temporal scores and M trajectories in the actor frame;
 - p(j, m) = softmax_j(spatial)_j * softmax_m(temporal_j)_m over the N + 1 spatial modes (goal-free last).
+
+Table 3's ablations are :class:`ModelConfig` switches: ``path_rasters = False`` gives the goal nodes no raster
+features, ``rollout_edges = False`` drops the edge features, ``path_frame = False`` feeds each edge the rollout in
+the actor frame plus the goal path's points (actor frame) and regresses the goal modes in the actor frame.
 """
 
 from __future__ import annotations
@@ -32,6 +36,9 @@ from goalnet_model.predictor import (
     state_features,
 )
 
+PATH_POINT_STRIDE = 8
+"""Actor-frame ablation: the goal path enters the edge as every 8th of its 80 points (10 points, 8 m apart)."""
+
 MASKED_LOGIT = -1e4
 """Score of padded goals: exp() of it is 0 in float32, without the NaNs of -inf."""
 
@@ -43,7 +50,8 @@ class GoalNetOutput:
     Attributes:
         spatial_logits: (B, N + 1), padded goals at :data:`MASKED_LOGIT`.
         temporal_logits: (B, N + 1, M).
-        trajectories: (B, N + 1, M, T, 2): goal modes in their path frame [a, c], goal-free in the actor frame.
+        trajectories: (B, N + 1, M, T, 2): goal modes in their path frame [a, c] (actor frame with
+            ``path_frame = False``), goal-free in the actor frame.
         mode_valid: (B, N + 1).
     """
 
@@ -136,11 +144,31 @@ class GoalNet(Predictor):
         self.cfg = cfg
         d, m, t = cfg.hidden, cfg.temporal_modes, S.FUTURE_STEPS
         self.actor = ActorEncoder(cfg)
-        self.goal = GoalEncoder(cfg)
-        g = self.goal.out_features
-        self.layers = nn.ModuleList([GraphLayer(d, 2 * t, g, d), GraphLayer(d, d, g, d)])
+        self.goal = GoalEncoder(cfg) if cfg.path_rasters else None
+        g = self.goal.out_features if self.goal is not None else 0
+        self.layers = nn.ModuleList([GraphLayer(d, self.edge_features(), g, d), GraphLayer(d, d, g, d)])
         self.edge_head = mlp([d, d, 1 + m + m * t * 2], last_activation=False)
         self.actor_head = mlp([d, d, 1 + m + m * t * 2], last_activation=False)
+
+    def edge_features(self) -> int:
+        """Width of the first layer's edge input for this configuration (0 without rollout edges)."""
+        t = S.FUTURE_STEPS
+        if not self.cfg.rollout_edges:
+            return 0
+        return 2 * t if self.cfg.path_frame else 2 * t + 2 * (S.GOAL_POINTS // PATH_POINT_STRIDE)
+
+    def _edges(self, batch: Batch) -> Tensor:
+        """(B, N, E) edge inputs (E = :meth:`edge_features`)."""
+        cfg = self.cfg
+        b, n = batch.goal_mask.shape
+        if not cfg.rollout_edges:
+            return batch.goal_rollouts_ac.new_zeros(b, n, 0)
+        if cfg.path_frame:
+            return (batch.goal_rollouts_ac / cfg.input_scale_m).flatten(2)  # (B, N, 2T)
+        rollout = (batch.rollout_xy / cfg.input_scale_m).flatten(1)[:, None].expand(-1, n, -1)  # (B, N, 2T)
+        pts = batch.goal_paths_xy[:, :, ::PATH_POINT_STRIDE] / cfg.input_scale_m  # (B, N, L', 2)
+        ok = batch.goal_paths_valid[:, :, ::PATH_POINT_STRIDE, None]
+        return torch.cat([rollout, torch.where(ok, pts, torch.zeros_like(pts)).flatten(2)], dim=-1)
 
     def _split(self, out: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         m, t = self.cfg.temporal_modes, S.FUTURE_STEPS
@@ -154,8 +182,11 @@ class GoalNet(Predictor):
         cfg = self.cfg
         mask = batch.goal_mask  # (B, N)
         a = self.actor(batch)  # (B, D)
-        g = self.goal(batch.goal_rasters)  # (B, N, G)
-        e = (batch.goal_rollouts_ac / cfg.input_scale_m).flatten(2)  # (B, N, 2T)
+        if self.goal is not None:
+            g = self.goal(batch.goal_rasters)  # (B, N, G)
+        else:
+            g = batch.goal_rasters.new_zeros(*mask.shape, 0)
+        e = self._edges(batch)  # (B, N, E)
         for layer in self.layers:
             a, e = layer(a, e, g, mask)
         goal_score, goal_temporal, goal_traj = self._split(self.edge_head(e))  # (B, N), (B, N, M), (B, N, M, T, 2)
@@ -182,6 +213,8 @@ class GoalNet(Predictor):
     def to_actor_frame(self, out: GoalNetOutput, batch: Batch) -> Tensor:
         """(B, N + 1, M, T, 2) trajectories in the actor frame (goal modes mapped back from their path)."""
         m, n = self.cfg.temporal_modes, batch.goal_mask.shape[1]
+        if not self.cfg.path_frame:
+            return out.trajectories
         ac = out.trajectories[:, :n]  # (B, N, M, T, 2)
         paths = batch.goal_paths_xy[:, :, None].expand(-1, -1, m, -1, -1)  # (B, N, M, L, 2)
         valid = batch.goal_paths_valid[:, :, None].expand(-1, -1, m, -1)  # (B, N, M, L)
@@ -203,7 +236,8 @@ class GoalNet(Predictor):
         cfg = self.cfg
         out = self.forward(batch)
         target_spatial = torch.cat([batch.target_goal, batch.target_free[:, None]], dim=1)  # (B, N + 1)
-        target_traj = torch.cat([batch.future_ac, batch.future_xy[:, None]], dim=1)  # (B, N + 1, T, 2)
+        goal_target = batch.future_ac if cfg.path_frame else batch.future_xy[:, None].expand_as(batch.future_ac)
+        target_traj = torch.cat([goal_target, batch.future_xy[:, None]], dim=1)  # (B, N + 1, T, 2)
         err = (out.trajectories - target_traj[:, :, None]).abs()  # (B, N + 1, M, T, 2)
         dist = (err[..., 0] + cfg.cross_track_weight * err[..., 1]).mean(-1)  # (B, N + 1, M)
         best = dist.detach().argmin(-1, keepdim=True)  # (B, N + 1, 1): the temporal target (closest mode, MTP)

@@ -6,7 +6,8 @@ Definitions (T = 12 future points at 2 Hz, K modes ranked by predicted probabili
   the smallest ADE; ``min_k ADE`` / ``min_k FDE`` are that mode's ADE and FDE (paper). ``devkit_min_k FDE`` is
   nuscenes-devkit's MinFDEK: the smallest FDE among the top k, chosen independently of the ADE.
 - ``min_*``: the same over all modes.
-- ``E[ADE]`` = sum_k p_k ADE_k over the valid modes (probabilities renormalised over them).
+- ``E[ADE]`` = sum_k p_k ADE_k over the ``EXPECTED_TOP_K`` = 100 most probable valid modes, probabilities
+  renormalised over them (the paper's footnote for CoverNet; models with at most 100 modes use all of them).
 - AATE / ACTE (App. C.2): the ground truth, preceded by the current position (the actor-frame origin), is
   resampled every 0.1 m into the path rho*; prediction and ground truth are projected into rho*'s frame with
   the first and last segments extended (so overshooting the end counts as along-track error); ATE_t =
@@ -39,6 +40,7 @@ K_VALUES = (1, 3, 5, 10)
 MISS_K_VALUES = (1, 5, 10)
 MISS_TOLERANCE_M = 2.0
 TURN_THRESHOLD_DEG = 10.0
+EXPECTED_TOP_K = 100
 GT_PATH_RESOLUTION_M = 0.1
 TURN_CHORD_M = 2.0
 
@@ -195,9 +197,14 @@ def actor_metrics(
         out["minstar_fde"] = fde[rows, best_all]
     for k in MISS_K_VALUES:
         out[f"mr{k}"] = np.asarray(miss_o[:, :k].all(axis=1), dtype=np.float64)
-    p = np.where(valid, np.asarray(probabilities, dtype=np.float64), 0.0)
-    p = p / p.sum(-1, keepdims=True)
-    out["expected_ade"] = (p * np.where(valid, ade, 0.0)).sum(-1)
+    # E[ADE] over the EXPECTED_TOP_K most probable valid modes, renormalised (the paper's CoverNet footnote; it
+    # changes nothing for models with fewer modes)
+    top = np.zeros_like(valid)
+    np.put_along_axis(top, order, pos < np.minimum(EXPECTED_TOP_K, n_valid)[:, None], axis=1)
+    p = np.where(top, np.asarray(probabilities, dtype=np.float64), 0.0)
+    total = p.sum(-1, keepdims=True)
+    p = np.where(total > 0, p / np.where(total > 0, total, 1.0), top / np.maximum(top.sum(-1, keepdims=True), 1))
+    out["expected_ade"] = (p * np.where(top, ade, 0.0)).sum(-1)
     names = ("min1", "min3", "minstar")
     chosen = np.stack([pred[rows, selected[n]] for n in names], axis=1)  # (B, 3, T, 2)
     ate, cte = along_cross_errors(chosen, gt)  # (B, 3, T)

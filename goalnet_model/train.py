@@ -37,7 +37,7 @@ from goalnet_model.loader import SceneFilter, Selection, ShardStream, holdout_sc
 from goalnet_model.models import build_model
 from goalnet_model.predictor import Predictor
 from goalnet_model.progress import ProgressBar
-from goalnet_model.trajectory_sets import epsilon_cover, kmeans_anchors
+from goalnet_model.trajectory_sets import build_trajectory_set
 
 log = logging.getLogger(__name__)
 
@@ -63,18 +63,22 @@ class _LossStep(nn.Module):
         return out.loss
 
 
-def training_futures(stream: ShardStream, limit: int) -> np.ndarray[Any, np.dtype[np.float32]]:
-    """Up to ``limit`` (S, T, 2) training futures in the actor frame, for anchors and trajectory sets."""
+def training_futures(
+    stream: ShardStream, limit: int
+) -> tuple[np.ndarray[Any, np.dtype[np.float32]], np.ndarray[Any, np.dtype[np.float32]]]:
+    """Up to ``limit`` (S, T, 2) training futures in the actor frame and (S,) speeds, for anchors and sets."""
     parts: list[np.ndarray[Any, np.dtype[np.float32]]] = []
+    speeds: list[np.ndarray[Any, np.dtype[np.float32]]] = []
     count = 0
     for table in stream.iter_tables():
         parts.append(to_numpy(table.column("future_xy"), (S.FUTURE_STEPS, 2)).astype(np.float32))
+        speeds.append(np.nan_to_num(table.column("speed_mps").to_numpy(zero_copy_only=False)).astype(np.float32))
         count += table.num_rows
         if count >= limit:
             break
     if not parts:
         raise GoalnetError(f"{stream.uri}: no training rows to build trajectory anchors from")
-    return np.concatenate(parts)[:limit]
+    return np.concatenate(parts)[:limit], np.concatenate(speeds)[:limit]
 
 
 def _append_log(run_dir: Path, record: dict[str, Any]) -> None:
@@ -163,13 +167,11 @@ def train(
     # --- model (anchors / trajectory sets come from the training futures)
     trajectory_set: Tensor | None = None
     if state is None and cfg.model.kind in (ModelKind.MULTIPATH, ModelKind.COVERNET):
-        futures = training_futures(
+        futures, speeds = training_futures(
             ShardStream(shards, 4096, Selection.TRAIN, scene_filter=train_stream.scene_filter), cfg.anchor_samples
         )
-        if cfg.model.kind is ModelKind.MULTIPATH:
-            sets = kmeans_anchors(futures, cfg.model.num_anchors, seed=cfg.seed)
-        else:
-            sets = epsilon_cover(futures, cfg.model.covernet_epsilon_m, seed=cfg.seed)
+        sets = build_trajectory_set(cfg.model, futures, speeds, seed=cfg.seed)
+        if cfg.model.kind is ModelKind.COVERNET:
             cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, num_anchors=len(sets)))
         trajectory_set = torch.from_numpy(sets)
         log.info("%s: %d trajectories from %d training futures", cfg.model.display_name, len(sets), len(futures))

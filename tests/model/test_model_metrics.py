@@ -181,3 +181,14 @@ def test_accumulator_summary_all_and_turning_and_modes_std() -> None:
     assert len(s["all"]["min3_ate_t"]) == T
     table = markdown_table([("X", s["all"])], (("min1_ade", "min_1 ADE"), ("nope", "missing")))
     assert table.splitlines()[2] == "| X | 0.00 | --- |"
+
+
+def test_expected_ade_keeps_the_top_100_modes_renormalised() -> None:
+    # 150 modes: the 100 most probable are 1 m off, the 50 least probable 10 m off
+    good = [STRAIGHT + [0.0, 1.0]] * 100
+    bad = [STRAIGHT + [0.0, 10.0]] * 50
+    probs = [0.009] * 100 + [0.002] * 50  # sums to 1; the bad modes hold 10 % of the mass
+    m = metrics_for(good + bad, probs, STRAIGHT)
+    assert m["expected_ade"] == pytest.approx(1.0)  # the 50 tail modes are dropped, the rest renormalised
+    m2 = metrics_for(good[:60] + bad[:40], [0.009] * 60 + [0.0115] * 40, STRAIGHT)
+    assert m2["expected_ade"] == pytest.approx(0.54 * 1.0 + 0.46 * 10.0)  # 100 modes: all kept
