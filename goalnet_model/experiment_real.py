@@ -1,0 +1,124 @@
+"""Synthetic -> real: the real evaluation sets of the experiment, per-actor metrics and bootstrap intervals.
+
+The models trained on synthetic City 1 are evaluated on real recorded data when it is present: the
+nuScenes-mini reconstruction (prediction ``mini_val`` split) and the real MCAP logs (goalnet contract v1). A set
+whose input directory is missing is reported as absent; the experiment runs without any of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from goalnet_model.evaluate import predict_stream
+from goalnet_model.loader import ShardStream
+from goalnet_model.metrics import MetricAccumulator, actor_metrics
+from goalnet_model.predictor import Predictor
+
+log = logging.getLogger(__name__)
+
+REALDATA_ENV = "GOALNET_REALDATA"
+"""Environment variable naming a folder with ``nuscenes-mini/`` and ``mcap/``; overrides the TOML's paths."""
+
+BOOTSTRAP_METRICS = ("min1_ade", "min5_ade", "expected_ade")
+
+
+@dataclasses.dataclass(frozen=True)
+class RealSet:
+    """One real evaluation set.
+
+    Attributes:
+        key: short name (``nuscenes-mini``, ``mcap``).
+        label: how the tables name it.
+        source: ``nuscenes`` or ``mcap``.
+        path: input directory.
+        build_args: extra ``goalnet-data build`` arguments.
+    """
+
+    key: str
+    label: str
+    source: str
+    path: Path
+    build_args: tuple[str, ...] = ()
+
+    @property
+    def present(self) -> bool:
+        """Whether the input directory exists."""
+        return self.path.is_dir()
+
+
+def real_sets(data: dict[str, Any], base: Path) -> list[RealSet]:
+    """The real sets named in an experiment's ``[data]`` (``nuscenes_mini``, ``mcap``; relative to ``base``)."""
+    env = os.environ.get(REALDATA_ENV)
+    out: list[RealSet] = []
+    specs = (
+        ("nuscenes_mini", "nuscenes-mini", "nuScenes-mini (prediction mini_val)", "nuscenes",
+         ("--version", "v1.0-mini", "--split", "prediction:mini_val")),
+        ("mcap", "mcap", "real MCAP logs (AV2, WOMD, CommonRoad)", "mcap", ()),
+    )  # fmt: skip
+    for field, key, label, source, args in specs:
+        if field not in data:
+            continue
+        path = Path(env) / key if env else (base / str(data[field])).resolve()
+        out.append(RealSet(key, label, source, path, args))
+    return out
+
+
+def build_real(real: RealSet, work: Path, pipeline: str) -> Path | None:
+    """Build the set's shards under ``work`` (reused when a manifest exists); None when its input is absent."""
+    if not real.present:
+        log.info("%s: %s absent, its rows are marked absent", real.key, real.path)
+        return None
+    out = work / f"real-{real.key}"
+    if not (out / "manifest.json").exists():
+        flag = "--dataroot" if real.source == "nuscenes" else "--input"
+        cmd = [sys.executable, "-m", "goalnet_data.cli", "build", "--source", real.source, flag, str(real.path)]
+        cmd += [*real.build_args, "--out", str(out), "--pipeline", pipeline, "--no-progress", "--overwrite"]
+        log.info("$ %s", " ".join(cmd[2:]))
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return out
+
+
+def evaluate_with_arrays(
+    model: Predictor, stream: ShardStream, device: torch.device
+) -> tuple[dict[str, Any], dict[str, list[float]]]:
+    """The metric summary over a stream plus the per-actor values of :data:`BOOTSTRAP_METRICS`."""
+    acc = MetricAccumulator()
+    for batch, pred in predict_stream(model, stream, device):
+        acc.add(
+            actor_metrics(
+                pred.trajectories.double().numpy(),
+                pred.probabilities.double().numpy(),
+                pred.mode_valid.numpy(),
+                batch.future_xy.double().numpy(),
+            )
+        )
+    arrays = acc.arrays()
+    per_actor = {k: [float(v) for v in arrays[k]] for k in BOOTSTRAP_METRICS} if arrays else {}
+    return acc.summary(), per_actor
+
+
+def bootstrap_ci(
+    values: NDArray[np.floating], resamples: int = 2000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """(mean, low, high): the percentile bootstrap interval of the mean over actors.
+
+    Raises:
+        ValueError: no values.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if len(v) == 0:
+        raise ValueError("bootstrap_ci: no values")
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, len(v), (resamples, len(v)))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(v.mean()), float(lo), float(hi)
