@@ -276,6 +276,13 @@ def map_bev_rasters(cfg: BevConfig, table: pa.Table | pa.RecordBatch) -> NDArray
         KeyError: the rows have no map context columns (shards built before schema 1.1: rebuild them, or use
             ``BevConfig(map_context=False)``).
     """
+    missing = [c for c in ("map_lane_xy", "map_control_xy", "map_polygon_xy", "neighbors_past_xy")
+               if c not in table.schema.names]  # fmt: skip
+    if missing:
+        raise KeyError(
+            f"rows have no {', '.join(missing)} column(s): shards from before schema 1.1 carry no map context; "
+            "rebuild them, or draw the goal-path-only raster with BevConfig(map_context=False)"
+        )
     rows = table.num_rows
     canvas = _Canvas(cfg, rows)
     m: MapContextBatch = map_context_batch(table)
