@@ -158,10 +158,16 @@ class _Canvas:
 
     def pixels(self, xy: NDArray[np.floating], b: NDArray[np.integer]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """(S, 2) points of rows (S,) -> flat channel-0 index of the points on the image, and which points they are."""
+        return self.pixels_xy(xy[:, 0], xy[:, 1], b)
+
+    def pixels_xy(
+        self, x: NDArray[np.floating], y: NDArray[np.floating], b: NDArray[np.integer]
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """:meth:`pixels` with the coordinates as two (S,) arrays."""
         res, p = self.cfg.resolution_m, self.p
         # floor(v) = int(v + p) - p for v > -p; values further out land outside the image either way
-        r = np.float32(self.cfg.ahead_m / res + 0.5 + p) - np.asarray(xy[:, 0], np.float32) * np.float32(1 / res)
-        c = np.float32(p / 2 + 0.5 + p) - np.asarray(xy[:, 1], np.float32) * np.float32(1 / res)
+        r = np.float32(self.cfg.ahead_m / res + 0.5 + p) - np.asarray(x, np.float32) * np.float32(1 / res)
+        c = np.float32(p / 2 + 0.5 + p) - np.asarray(y, np.float32) * np.float32(1 / res)
         ri = np.clip(r, 0, 3 * p).astype(np.int64) - p
         ci = np.clip(c, 0, 3 * p).astype(np.int64) - p
         keep = np.flatnonzero((ri.view(np.uint64) < p) & (ci.view(np.uint64) < p))
@@ -221,10 +227,12 @@ def _draw_boxes(
     size = np.maximum(np.asarray(size, dtype=np.float64), 1e-3)
     nx = np.ceil(size[:, 0] / step).astype(np.int64) + 1
     ny = np.ceil(size[:, 1] / step).astype(np.int64) + 1
-    c, s = np.cos(yaw), np.sin(yaw)
-    ax = np.stack([c, s], axis=-1) * size[:, :1]  # (S, 2) the box's length axis, full length
-    ay = np.stack([-s, c], axis=-1) * size[:, 1:]  # (S, 2) its width axis
-    corner = xy - 0.5 * ax - 0.5 * ay  # (S, 2) the rear-right corner
+    c, s = np.cos(yaw).astype(np.float32), np.sin(yaw).astype(np.float32)
+    length, width = size[:, 0].astype(np.float32), size[:, 1].astype(np.float32)
+    ax_x, ax_y = c * length, s * length  # the box's length axis, full length
+    ay_x, ay_y = -s * width, c * width  # its width axis
+    corner_x = np.asarray(xy[:, 0], np.float32) - 0.5 * ax_x - 0.5 * ay_x  # the rear-right corner
+    corner_y = np.asarray(xy[:, 1], np.float32) - 0.5 * ax_y - 0.5 * ay_y
     pix_parts: list[NDArray[np.int64]] = []
     box_parts: list[NDArray[np.int64]] = []
     # lattices of boxes with up to kx samples along are padded to kx (repeating their last sample): few groups
@@ -232,14 +240,12 @@ def _draw_boxes(
     for g in np.unique(bucket).tolist():
         sel = np.flatnonzero(bucket == g)
         kx, ky = int(nx[sel].max()), int(ny[sel].max())
-        ix = np.minimum(np.arange(kx)[None, :], nx[sel, None] - 1) / np.maximum(nx[sel, None] - 1, 1)  # (G, kx)
-        iy = np.minimum(np.arange(ky)[None, :], ny[sel, None] - 1) / np.maximum(ny[sel, None] - 1, 1)  # (G, ky)
-        pts = (
-            corner[sel, None, None, :]
-            + ix[:, :, None, None] * ax[sel, None, None, :]
-            + iy[:, None, :, None] * ay[sel, None, None, :]
-        )  # (G, kx, ky, 2)
-        pix, keep = canvas.pixels(pts.reshape(-1, 2), np.repeat(b[sel], kx * ky))
+        fx = np.minimum(np.arange(kx)[None, :], nx[sel, None] - 1) / np.maximum(nx[sel, None] - 1, 1)  # (G, kx)
+        fy = np.minimum(np.arange(ky)[None, :], ny[sel, None] - 1) / np.maximum(ny[sel, None] - 1, 1)  # (G, ky)
+        fx, fy = fx.astype(np.float32)[:, :, None], fy.astype(np.float32)[:, None, :]
+        px = corner_x[sel, None, None] + fx * ax_x[sel, None, None] + fy * ay_x[sel, None, None]  # (G, kx, ky)
+        py = corner_y[sel, None, None] + fx * ax_y[sel, None, None] + fy * ay_y[sel, None, None]
+        pix, keep = canvas.pixels_xy(px.reshape(-1), py.reshape(-1), np.repeat(b[sel], kx * ky))
         pix_parts.append(pix)
         box_parts.append(np.repeat(sel, kx * ky)[keep])
     if not pix_parts:
