@@ -32,24 +32,66 @@ class ModelKind(enum.Enum):
         return self in (ModelKind.MTP, ModelKind.MULTIPATH, ModelKind.COVERNET)
 
 
+class BevChannel(enum.IntEnum):
+    """Channels of the baselines' BEV raster (App. B.2: map, sign / signal and actor-history channels).
+
+    Drawn from each row's map context (``goalnet_data.map_context``) and actors; pixel values in [0, 1] unless
+    stated. Map: VEHICLE_LANE (vehicle and bus lane centerlines), LANE_COS / LANE_SIN (the lane's direction in
+    the actor frame on its centerline pixels, in [-1, 1]), INTERSECTION_LANE, BIKE_LANE, CROSSWALK and
+    DRIVABLE_AREA (filled polygons), STOP_LINE (stop lines of lights, crossings, turns). Signs and signals:
+    STOP_SIGN, YIELD_SIGN (their stop lines), RED_LIGHT, YELLOW_LIGHT, GREEN_LIGHT (the lanes their light
+    controls, in its state at the sample time), LIGHT (every light's position, whatever its state: nuScenes has
+    no states). Actors: NEIGHBOR_BOX (the 20 closest actors' boxes), NEIGHBOR_SPEED (their speed / 10 m/s),
+    NEIGHBOR_HISTORY (their 2 s past, polylines faded from 0.2 (t - 2 s) to 1.0 (now)), ACTOR_HISTORY (the
+    target's 2 s past, faded alike), ACTOR_BOX (the target, "the ego" of an actor-centric raster).
+    """
+
+    VEHICLE_LANE = 0
+    LANE_COS = 1
+    LANE_SIN = 2
+    INTERSECTION_LANE = 3
+    BIKE_LANE = 4
+    CROSSWALK = 5
+    DRIVABLE_AREA = 6
+    STOP_LINE = 7
+    STOP_SIGN = 8
+    YIELD_SIGN = 9
+    RED_LIGHT = 10
+    YELLOW_LIGHT = 11
+    GREEN_LIGHT = 12
+    LIGHT = 13
+    NEIGHBOR_BOX = 14
+    NEIGHBOR_SPEED = 15
+    NEIGHBOR_HISTORY = 16
+    ACTOR_HISTORY = 17
+    ACTOR_BOX = 18
+
+
+LEGACY_BEV_CHANNELS = 4
+"""Channels of the goal-path-only raster (``BevConfig.map_context = False``): goal paths, neighbour occupancy,
+neighbour speed / 10, actor history and box."""
+
+
 @dataclasses.dataclass(frozen=True)
 class BevConfig:
     """Actor-centric bird's-eye-view raster for the baselines (App. B.2, shrunk to train on CPU).
 
-    The paper crops a (64, 64) patch over 40 m x 40 m from a scene image with 8 map channels. The shards carry
-    no full map, so the raster draws what each row has: the goal paths (the lanes ahead of the actor), the
-    neighbours' boxes and speeds, and the actor's own history and box. Channels: 0 lanes, 1 neighbour
-    occupancy, 2 neighbour speed / 10 m/s, 3 actor history (faded) and box.
+    The paper crops a (64, 64) patch over 40 m x 40 m from a scene image with 8 map channels, 3 sign / signal
+    channels and a 2 s history of every actor. Here each row's stored map context is drawn: channels in
+    :class:`BevChannel`. ``map_context = False`` draws the older goal-path-only raster instead
+    (:data:`LEGACY_BEV_CHANNELS`; what the baselines saw before schema 1.1, kept to measure what the map adds).
 
     Attributes:
         size_px: image side, pixels.
         resolution_m: metres per pixel (not in the paper: 1 m keeps the image small on CPU).
         ahead_m: metres in front of the actor that the image covers (the rest lies behind it).
+        map_context: draw the map context (App. B.2's input); False: the goal-path-only raster.
     """
 
     size_px: int = 48
     resolution_m: float = 1.0
     ahead_m: float = 36.0
+    map_context: bool = True
 
     def __post_init__(self) -> None:
         """Check ranges."""
@@ -59,7 +101,7 @@ class BevConfig:
     @property
     def channels(self) -> int:
         """Number of raster channels."""
-        return 4
+        return len(BevChannel) if self.map_context else LEGACY_BEV_CHANNELS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,15 +117,27 @@ class ModelConfig:
             a global max would drop where along the path a stop line or an actor is).
         cross_track_weight: gamma > 1 of the regression loss (Sec. 3.6; the value is not in the paper).
         regression_weight: weight of the regression loss against the classification loss (not in the paper).
-        residual: heads regress offsets from constant-speed motion ``(v t, 0)`` in each mode's frame: along the
-            goal path for goal modes (lane following at the current speed), along the heading for the goal-free
-            mode and for MTP (constant velocity). Not in the paper, which regresses the trajectory directly; the
-            same outputs, much easier to fit with small models.
+        residual: every model's output is an offset from constant-speed motion ``(v t, 0)`` in each mode's frame:
+            GoalNet's goal modes along their goal path (lane following at the current speed), its goal-free mode
+            and MTP along the heading (constant velocity); MultiPath's anchors and CoverNet's set are built from
+            and added to the constant-velocity base too (so all four share one parameterisation). False: every
+            model predicts the trajectory directly, as in the paper. Not in the paper; the same outputs, much
+            easier to fit with small models.
         output_scale_m: head outputs are multiplied by this (keeps the last layer's outputs near unit scale).
         input_scale_m: positions fed to the networks are divided by this.
         mtp_modes: MTP modes (Sec. 4.2: 3).
         num_anchors: MultiPath anchors from k-means (Sec. 4.2: 64), or the CoverNet set size once built.
-        covernet_epsilon_m: CoverNet's coverage tolerance epsilon (max pointwise distance), metres.
+        covernet_epsilon_m: CoverNet's coverage tolerance epsilon (max pointwise distance), metres (the paper's
+            nuScenes set of 2206 trajectories is the devkit's epsilon = 2 m set).
+        trajectory_set_path: CoverNet only: load a published fixed trajectory set from this file instead of
+            building one from the training futures (format in
+            :func:`goalnet_model.trajectory_sets.load_trajectory_set`); its members are used as they are, absolute
+            (not offsets from the constant-speed base).
+        path_rasters: GoalNet ablation (Table 3): False drops the path rasters (goal nodes carry no raster features).
+        rollout_edges: GoalNet ablation (Table 3): False drops the path edge features (the rollout in each path frame).
+        path_frame: GoalNet ablation (Table 3): False represents each goal's edge input and output in the actor
+            frame instead of its path frame: the edge carries the rollout in the actor frame and the goal path
+            (every 8th point, actor frame), and the goal modes regress actor-frame trajectories.
         bev: the baselines' raster.
     """
 
@@ -100,6 +154,10 @@ class ModelConfig:
     mtp_modes: int = 3
     num_anchors: int = 64
     covernet_epsilon_m: float = 2.0
+    trajectory_set_path: str | None = None
+    path_rasters: bool = True
+    rollout_edges: bool = True
+    path_frame: bool = True
     bev: BevConfig = dataclasses.field(default_factory=BevConfig)
 
     def __post_init__(self) -> None:
@@ -112,10 +170,24 @@ class ModelConfig:
             raise ValueError(f"ModelConfig: covernet_epsilon_m, output_scale_m, input_scale_m > 0 required: {self}")
 
     @property
+    def ablation_suffix(self) -> str:
+        """`` (no path rasters)`` etc. for a GoalNet ablation; empty for the full model."""
+        off = [
+            name
+            for name, on in (
+                ("no path rasters", self.path_rasters),
+                ("no rollout edges", self.rollout_edges),
+                ("actor frame", self.path_frame),
+            )
+            if not on
+        ]
+        return f" ({', '.join(off)})" if off else ""
+
+    @property
     def display_name(self) -> str:
         """Name as the paper's tables write it."""
         names = {
-            ModelKind.GOALNET: f"GoalNet-{self.temporal_modes}T",
+            ModelKind.GOALNET: f"GoalNet-{self.temporal_modes}T{self.ablation_suffix}",
             ModelKind.MTP: "MTP",
             ModelKind.MULTIPATH: "MultiPath",
             ModelKind.COVERNET: "CoverNet",

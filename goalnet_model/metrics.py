@@ -6,15 +6,20 @@ Definitions (T = 12 future points at 2 Hz, K modes ranked by predicted probabili
   the smallest ADE; ``min_k ADE`` / ``min_k FDE`` are that mode's ADE and FDE (paper). ``devkit_min_k FDE`` is
   nuscenes-devkit's MinFDEK: the smallest FDE among the top k, chosen independently of the ADE.
 - ``min_*``: the same over all modes.
-- ``E[ADE]`` = sum_k p_k ADE_k over the valid modes (probabilities renormalised over them).
+- ``E[ADE]`` = sum_k p_k ADE_k over the ``EXPECTED_TOP_K`` = 100 most probable valid modes, probabilities
+  renormalised over them (the paper's footnote for CoverNet; models with at most 100 modes use all of them).
 - AATE / ACTE (App. C.2): the ground truth, preceded by the current position (the actor-frame origin), is
   resampled every 0.1 m into the path rho*; prediction and ground truth are projected into rho*'s frame with
   the first and last segments extended (so overshooting the end counts as along-track error); ATE_t =
   |a_hat_t - a_t|, CTE_t = |c_hat_t|, averaged over t.
 - ``MR_k`` (nuscenes-devkit MissRateTopK, tolerance 2 m): an actor is missed at k when every one of its top-k
   modes has some point at distance >= 2 m from the ground truth.
-- turning (App. D.1): the heading of the last future motion (the last future segment longer than 0.05 m)
-  differs from the current heading (+x of the actor frame) by more than 10 degrees.
+- turning (App. D.1): the heading at the last future waypoint differs from the current heading (+x of the actor
+  frame) by more than 10 degrees, |wrap(yaw_T - yaw_0)| > 10 deg. The shards store positions, not future box
+  headings, so yaw_T is the direction of the chord that ends at the last waypoint and starts at the latest earlier
+  point (the current position included) at least ``TURN_CHORD_M`` = 2 m from it: long enough that annotation
+  noise (a few cm) cannot tilt it, short enough to follow the end of a turn. An actor whose whole future stays
+  within 2 m of its last waypoint has not moved far enough to have turned and is not turning.
 - modes: number of valid modes per actor.
 """
 
@@ -35,8 +40,9 @@ K_VALUES = (1, 3, 5, 10)
 MISS_K_VALUES = (1, 5, 10)
 MISS_TOLERANCE_M = 2.0
 TURN_THRESHOLD_DEG = 10.0
+EXPECTED_TOP_K = 100
 GT_PATH_RESOLUTION_M = 0.1
-_MIN_MOTION_M = 0.05
+TURN_CHORD_M = 2.0
 
 
 def rank_modes(probabilities: NDArray[np.floating], mode_valid: BoolArray) -> NDArray[np.int64]:
@@ -112,16 +118,29 @@ def along_cross_errors(trajectories: NDArray[np.floating], future_xy: NDArray[np
     return ate, cte
 
 
-def is_turning(future_xy: NDArray[np.floating], threshold_deg: float = TURN_THRESHOLD_DEG) -> BoolArray:
-    """(B,) the heading of the last future motion differs from the current one by more than the threshold."""
+def final_heading(future_xy: NDArray[np.floating], chord_m: float = TURN_CHORD_M) -> tuple[Array, BoolArray]:
+    """(B,) heading (rad, actor frame) at the last waypoint from a chord of at least ``chord_m``, and whether known.
+
+    The chord runs from the latest point before the last (the current position, the origin, counts as point 0)
+    that lies at least ``chord_m`` from the last waypoint, to the last waypoint.
+    """
     gt = np.asarray(future_xy, dtype=np.float64)
-    pts = np.concatenate([np.zeros((gt.shape[0], 1, 2)), gt], axis=1)
-    seg = np.diff(pts, axis=1)  # (B, T, 2)
-    moving = np.hypot(seg[..., 0], seg[..., 1]) > _MIN_MOTION_M  # (B, T)
-    last = seg.shape[1] - 1 - np.argmax(moving[:, ::-1], axis=1)  # (B,)
-    v = np.take_along_axis(seg, last[:, None, None], axis=1)[:, 0]  # (B, 2)
-    heading = np.abs(np.arctan2(v[:, 1], v[:, 0]))
-    out: BoolArray = moving.any(axis=1) & (heading > math.radians(threshold_deg))
+    pts = np.concatenate([np.zeros((gt.shape[0], 1, 2)), gt], axis=1)  # (B, T + 1, 2)
+    last = pts[:, -1]  # (B, 2)
+    far = np.hypot(*(pts[:, :-1] - last[:, None]).transpose(2, 0, 1)) >= chord_m  # (B, T)
+    known = far.any(axis=1)
+    start_idx = far.shape[1] - 1 - np.argmax(far[:, ::-1], axis=1)  # latest far point
+    start = np.take_along_axis(pts, start_idx[:, None, None], axis=1)[:, 0]  # (B, 2)
+    d = last - start
+    return np.where(known, np.arctan2(d[:, 1], d[:, 0]), 0.0), known
+
+
+def is_turning(
+    future_xy: NDArray[np.floating], threshold_deg: float = TURN_THRESHOLD_DEG, chord_m: float = TURN_CHORD_M
+) -> BoolArray:
+    """(B,) App. D.1: |wrap(yaw_T - yaw_0)| > ``threshold_deg`` with yaw_T from :func:`final_heading`."""
+    heading, known = final_heading(future_xy, chord_m)
+    out: BoolArray = known & (np.abs(heading) > math.radians(threshold_deg))
     return out
 
 
@@ -178,9 +197,14 @@ def actor_metrics(
         out["minstar_fde"] = fde[rows, best_all]
     for k in MISS_K_VALUES:
         out[f"mr{k}"] = np.asarray(miss_o[:, :k].all(axis=1), dtype=np.float64)
-    p = np.where(valid, np.asarray(probabilities, dtype=np.float64), 0.0)
-    p = p / p.sum(-1, keepdims=True)
-    out["expected_ade"] = (p * np.where(valid, ade, 0.0)).sum(-1)
+    # E[ADE] over the EXPECTED_TOP_K most probable valid modes, renormalised (the paper's CoverNet footnote; it
+    # changes nothing for models with fewer modes)
+    top = np.zeros_like(valid)
+    np.put_along_axis(top, order, pos < np.minimum(EXPECTED_TOP_K, n_valid)[:, None], axis=1)
+    p = np.where(top, np.asarray(probabilities, dtype=np.float64), 0.0)
+    total = p.sum(-1, keepdims=True)
+    p = np.where(total > 0, p / np.where(total > 0, total, 1.0), top / np.maximum(top.sum(-1, keepdims=True), 1))
+    out["expected_ade"] = (p * np.where(top, ade, 0.0)).sum(-1)
     names = ("min1", "min3", "minstar")
     chosen = np.stack([pred[rows, selected[n]] for n in names], axis=1)  # (B, 3, T, 2)
     ate, cte = along_cross_errors(chosen, gt)  # (B, 3, T)
