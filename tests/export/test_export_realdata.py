@@ -55,7 +55,12 @@ def test_export_one_real_scene(mini_val: Path, tmp_path: Path) -> None:
 
 
 def test_real_scene_builds_again_through_source_mcap(mini_val: Path, tmp_path: Path) -> None:
-    """No map context: the scene-info location and --map-root give the same map, hence the same rows."""
+    """The export's lane map (from the rows' map context) gives the same rows again.
+
+    The map context stores lanes resampled every 2 m, simplified to 5 cm and rounded to 1/64 m (schema 1.1.0):
+    chords on curves shorten the lanes, so points far along a rebuilt goal path shift along it (measured: 19 cm at
+    most on this scene). The goal counts and everything else agree exactly, the goal paths within 30 cm.
+    """
     import numpy as np
 
     from goalnet_data.pipeline.build import build_dataset
@@ -75,6 +80,6 @@ def test_real_scene_builds_again_through_source_mcap(mini_val: Path, tmp_path: P
         w = want[key]
         np.testing.assert_allclose(r["world_from_actor"], w["world_from_actor"], atol=1e-6)
         assert r["num_goals"] == w["num_goals"]
-        np.testing.assert_allclose(np.array(r["goal_paths_xy"]), np.array(w["goal_paths_xy"]), atol=1e-4)
+        np.testing.assert_allclose(np.array(r["goal_paths_xy"]), np.array(w["goal_paths_xy"]), atol=0.3)
         if w["has_full_future"]:
             np.testing.assert_allclose(r["future_xy"], w["future_xy"], atol=1e-4)
