@@ -26,8 +26,10 @@ class GoalConfig:
         point_spacing_m: sampling interval of the path points (App. A.2: 1 m).
         heading_filter_rad: not in the paper (default None = no filter, as in the paper). When set, a starting
             lane is kept only if its direction at the projection differs from the actor's yaw by at most this.
-        max_paths: not in the paper. Cap on goal paths per actor, so that a dense lane graph cannot explode;
-            paths beyond the cap are dropped in DFS order and counted in ``GoalStats.truncated_actors``.
+        max_paths: not in the paper (the paper keeps all paths). Cap on goal paths per actor, so that a dense lane
+            graph cannot explode; 256 keeps every path real maps produce (a ladder of 8 crossovers within 80 m
+            gives 2^8). Paths beyond it are dropped in the canonical order; such rows are flagged
+            (``goals_capped``) and counted in ``GoalStats.truncated_actors``.
         lane_types: lane types vehicles may follow (vehicles use VEHICLE and BUS lanes, never BIKE lanes).
     """
 
@@ -35,7 +37,7 @@ class GoalConfig:
     path_length_m: float = 80.0
     point_spacing_m: float = 1.0
     heading_filter_rad: float | None = None
-    max_paths: int = 32
+    max_paths: int = 256
     lane_types: tuple[LaneType, ...] = (LaneType.VEHICLE, LaneType.BUS)
 
     def __post_init__(self) -> None:

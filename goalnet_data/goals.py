@@ -6,13 +6,16 @@ For an actor with box centroid p:
    r of p (``search_radius_m``; optional heading filter, off by default as in the paper).
 2. Each path starts at p's projection onto its starting lane (the closest centerline point) and follows
    successors depth-first until it covers ``(num_points - 1) * spacing`` metres, the along-track of its last
-   sample (79 m for d = 80 m at 1 m). Every root-to-leaf lane sequence is one goal path.
-3. A sequence ends early at a lane with no successors (the map's end) or when every successor is already on
-   the sequence (a cycle: roundabouts, loops; counted in ``GoalStats.cycle_stops``). Such a path keeps its
-   true length; samples past it are marked invalid (and extrapolated straight, so arrays stay finite).
+   sample (79 m for d = 80 m at 1 m). Every root-to-leaf lane sequence is one goal path (the paper's "all paths
+   from any root to a leaf" within d). The walk goes by distance, not by lane visits: a lane appears again when
+   the road leads back to it (a ring, a lane that is its own successor), and the distance bound ends every walk.
+3. A sequence ends early only at a lane with no successors (the map's end). Such a path keeps its true length;
+   samples past it are marked invalid (and extrapolated straight, so arrays stay finite).
 4. Paths with fewer than two valid samples are dropped, exact duplicates (same samples) are removed, the
    rest are put in a canonical geometric order (so renaming or reordering lanes changes nothing) and capped at
-   ``max_paths`` per actor (capped actors counted in ``GoalStats.truncated_actors``).
+   ``max_paths`` per actor. An actor whose paths were cut (the cap, the enumeration limit of
+   ``_ENUMERATION_FACTOR * max_paths`` leaves, or the walk bounds against degenerate maps) is flagged in
+   ``GoalPaths.capped`` and counted in ``GoalStats.truncated_actors``.
 
 Zero goals is a valid outcome. Samples lie at along-track ``j * spacing``, j = 0 .. num_points - 1.
 """
@@ -20,6 +23,8 @@ Zero goals is a valid outcome. Samples lie at along-track ``j * spacing``, j = 0
 from __future__ import annotations
 
 import dataclasses
+import itertools
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,6 +38,14 @@ IntArray = NDArray[np.int64]
 
 _ENUMERATION_FACTOR = 4
 """DFS enumerates up to this many times ``max_paths`` leaves before the canonical order and the cap."""
+
+_NODE_BUDGET_FACTOR = 16
+"""A walk from one starting lane visits at most this many times its leaf limit of lane nodes (bounds the work
+on adversarial graphs, e.g. dense ladders of very short lanes)."""
+
+_MAX_PATH_LANES = 256
+"""A path following more lanes than this ends there (lanes averaging under 31 cm over 80 m: degenerate maps,
+e.g. a micrometre lane that is its own successor); its actor is flagged capped."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +62,8 @@ class GoalPaths:
         lane_index: (sum K_p,) int64 lane indices (into the LaneGraph) of each path, in order.
         lane_start_m: (sum K_p,) along-track where each lane begins on the path (< 0 for the first lane).
         spacing_m: along-track distance between consecutive points.
+        capped: (A,) bool, the actor's paths were cut by ``GoalConfig.max_paths`` or a walk bound (some of its
+            root-to-leaf paths are missing).
     """
 
     points: Array
@@ -60,6 +75,7 @@ class GoalPaths:
     lane_index: IntArray
     lane_start_m: Array
     spacing_m: float
+    capped: NDArray[np.bool_]
 
     @property
     def num_paths(self) -> int:
@@ -88,7 +104,7 @@ class GoalStats:
     paths: int = 0
     zero_goal_actors: int = 0
     truncated_actors: int = 0
-    cycle_stops: int = 0
+    cycle_stops: int = 0  # kept for the manifest's counters: walks follow loops by distance, so always 0
     duplicates_removed: int = 0
     short_paths_dropped: int = 0
 
@@ -98,33 +114,64 @@ class GoalStats:
             setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
 
 
+class _Walk(NamedTuple):
+    """The lane graph's lengths and successor CSR as Python lists (fast scalar access in the walk)."""
+
+    length: list[float]
+    succ_off: list[int]
+    succ_idx: list[int]
+
+
 def _enumerate_sequences(
-    graph: LaneGraph, start: int, start_along_m: float, need_m: float, limit: int, stats: GoalStats
-) -> list[list[int]]:
-    """Depth-first root-to-leaf lane sequences from ``start`` covering ``need_m`` metres."""
+    walk: _Walk, start: int, start_along_m: float, need_m: float, limit: int
+) -> tuple[list[list[int]], bool]:
+    """Root-to-leaf lane sequences from ``start`` covering ``need_m`` metres, depth first, walked by distance.
+
+    A successor is followed even when it is already on the sequence (rings, a lane that is its own successor):
+    the distance bound ends every walk. Iterative, with parent pointers (no per-node copies of the sequence).
+
+    Returns:
+        ``(sequences, capped)``: at most ``limit`` sequences in depth-first order (first successor first);
+        ``capped`` when the walk was cut short by ``limit``, the node budget or the lane bound.
+    """
+    length, succ_off, succ_idx = walk
+    node_lane: list[int] = [start]
+    node_parent: list[int] = [-1]
+    node_depth: list[int] = [1]
+    budget = _NODE_BUDGET_FACTOR * limit + _MAX_PATH_LANES
+    out_leaves: list[int] = []
+    capped = False
+    stack: list[tuple[int, float]] = [(0, length[start] - start_along_m)]
+    while stack:
+        if len(out_leaves) >= limit:
+            capped = True
+            break
+        node, covered = stack.pop()
+        lane = node_lane[node]
+        lo, hi = succ_off[lane], succ_off[lane + 1]
+        if covered >= need_m or lo == hi:
+            out_leaves.append(node)
+            continue
+        depth = node_depth[node]
+        if depth >= _MAX_PATH_LANES or len(node_lane) + (hi - lo) > budget:
+            out_leaves.append(node)  # ends short of d: kept with its true length, the actor is flagged
+            capped = True
+            continue
+        for s in reversed(succ_idx[lo:hi]):  # reversed so that the first successor is explored first
+            stack.append((len(node_lane), covered + length[s]))
+            node_lane.append(s)
+            node_parent.append(node)
+            node_depth.append(depth + 1)
     out: list[list[int]] = []
-    length = graph.length_m
-    stack: list[tuple[list[int], float]] = [([start], float(length[start]) - start_along_m)]
-    while stack and len(out) < limit:
-        seq, covered = stack.pop()
-        if covered >= need_m:
-            out.append(seq)
-            continue
-        last = seq[-1]
-        succ = graph.successor_index[graph.successor_offsets[last] : graph.successor_offsets[last + 1]]
-        if len(succ) == 0:
-            out.append(seq)
-            continue
-        on_path = set(seq)
-        nxt = [int(s) for s in succ if int(s) not in on_path]
-        if len(nxt) < len(succ):
-            stats.cycle_stops += 1
-        if not nxt:
-            out.append(seq)
-            continue
-        for s in reversed(nxt):  # reversed so that the first successor is explored first
-            stack.append((seq + [s], covered + float(length[s])))
-    return out
+    for leaf in out_leaves:
+        seq: list[int] = []
+        n = leaf
+        while n >= 0:
+            seq.append(node_lane[n])
+            n = node_parent[n]
+        seq.reverse()
+        out.append(seq)
+    return out, capped
 
 
 def _sample(
@@ -133,20 +180,24 @@ def _sample(
     """Sample every sequence at along-track j * spacing; returns points, valid, length, lane starts (padded)."""
     n_paths = len(seqs)
     k_max = max(len(s) for s in seqs)
+    n_lanes = np.array([len(s) for s in seqs], dtype=np.int64)
+    flat_lanes = np.fromiter(itertools.chain.from_iterable(seqs), dtype=np.int64, count=int(n_lanes.sum()))
+    used = np.arange(k_max)[None, :] < n_lanes[:, None]
     seq_pad = np.zeros((n_paths, k_max), dtype=np.int64)
     lane_len = np.zeros((n_paths, k_max))
-    for p, s in enumerate(seqs):
-        seq_pad[p, : len(s)] = s
-        lane_len[p, : len(s)] = graph.length_m[s]
-    n_lanes = np.array([len(s) for s in seqs])
-    used = np.arange(k_max)[None, :] < n_lanes[:, None]
+    seq_pad[used] = flat_lanes  # row-major: each row's lanes in order
+    lane_len[used] = graph.length_m[flat_lanes]
     # lane_start[p, k]: along-track on path p where its k-th lane begins
     lane_start = np.concatenate([np.zeros((n_paths, 1)), np.cumsum(lane_len, axis=1)[:, :-1]], axis=1)
     lane_start -= start_along[:, None]
     total = np.where(used, lane_start + lane_len, -np.inf).max(axis=1)  # (P,)
     along = spacing_m * np.arange(num_points, dtype=np.float64)  # (L,)
-    starts_cmp = np.where(used, lane_start, np.inf)
-    k = (starts_cmp[:, None, :] <= along[None, :, None]).sum(axis=-1) - 1  # (P, L)
+    # k[p, j] = (number of used lane starts <= along[j]) - 1, without a (P, L, K) comparison: a start s is
+    # <= along[j] exactly for j >= searchsorted(along, s, "left"), so count those first indices and accumulate
+    first_j = np.searchsorted(along, lane_start[used], side="left")  # (sum K,)
+    flat = np.nonzero(used)[0] * (num_points + 1) + first_j
+    hist = np.bincount(flat, minlength=n_paths * (num_points + 1)).reshape(n_paths, num_points + 1)
+    k = np.cumsum(hist[:, :num_points], axis=1) - 1  # (P, L)
     k = np.clip(k, 0, n_lanes[:, None] - 1)
     lane = np.take_along_axis(seq_pad, k, axis=1)
     local = along[None, :] - np.take_along_axis(lane_start, k, axis=1)
@@ -198,6 +249,8 @@ def propose_goals(
     allowed = np.isin(graph.lane_type, [t.value for t in cfg.lane_types])
     limit = _ENUMERATION_FACTOR * cfg.max_paths
     stats = GoalStats(actors=len(xy))
+    walk_capped = np.zeros(len(xy), dtype=bool)
+    walk = _Walk(graph.length_m.tolist(), graph.successor_offsets.tolist(), graph.successor_index.tolist())
     per_actor_seqs: list[list[list[int]]] = []
     per_actor_start: list[list[float]] = []
     query, near_all = graph.lanes_within_many(xy, cfg.search_radius_m)
@@ -214,11 +267,13 @@ def propose_goals(
                 diff = abs(float(wrap_angle(graph.heading_at(lane, along) - yaw[a])))
                 if diff > cfg.heading_filter_rad:
                     continue
-            found = _enumerate_sequences(graph, lane, along, need, limit - len(seqs), stats)
+            if len(seqs) >= limit:  # another starting lane, but no room left for its paths
+                walk_capped[a] = True
+                break
+            found, cut = _enumerate_sequences(walk, lane, along, need, limit - len(seqs))
             seqs.extend(found)
             starts.extend([along] * len(found))
-            if len(seqs) >= limit:
-                break
+            walk_capped[a] |= cut
         per_actor_seqs.append(seqs)
         per_actor_start.append(starts)
     all_seqs = [s for seqs in per_actor_seqs for s in seqs]
@@ -257,8 +312,8 @@ def propose_goals(
             continue
         counts[a] += 1
         keep.append(r)
-    enumerated = np.bincount(owner, minlength=len(xy))
-    stats.truncated_actors += int(((enumerated >= limit) | capped).sum())
+    capped |= walk_capped
+    stats.truncated_actors += int(capped.sum())
     stats.paths = len(keep)
     stats.zero_goal_actors = int((counts == 0).sum())
     keep_idx = np.array(keep, dtype=np.int64)
@@ -277,6 +332,7 @@ def propose_goals(
         lane_index=lane_index,
         lane_start_m=lane_start_flat,
         spacing_m=cfg.point_spacing_m,
+        capped=capped,
     )
     return paths, stats
 

@@ -1,5 +1,6 @@
 """Hand-built lane maps for tests: straight road, N-way intersections, right-turn-only lane, roundabout,
-lane that ends, fan-out tree. Each returns LaneSpecs with readable ids."""
+lane that ends, fan-out tree, a lane that is its own successor, a crossover ladder. Each returns LaneSpecs with
+readable ids."""
 
 from __future__ import annotations
 
@@ -102,4 +103,29 @@ def fan_out_tree(depth: int, lane_m: float = 10.0) -> list[LaneSpec]:
             add(children[1], end, heading - 0.05, level + 1)
 
     add("t", np.array([0.0, 0.0]), 0.0, 0)
+    return specs
+
+
+def circular_lane(radius_m: float = 5.0, spacing_m: float = 0.5) -> list[LaneSpec]:
+    """One counter-clockwise circle ``loop`` centred on the origin, starting and ending at (radius, 0), whose
+    successor is itself: the lane and its own continuation form a closed circle."""
+    n = max(8, math.ceil(2 * math.pi * radius_m / spacing_m))
+    th = 2 * math.pi * np.arange(n + 1) / n
+    ring = radius_m * np.stack([np.cos(th), np.sin(th)], axis=1)
+    return [LaneSpec("loop", ring, ("loop",))]
+
+
+def crossover_ladder(sections: int, section_m: float = 10.0) -> list[LaneSpec]:
+    """Two parallel lanes 3.5 m apart (``a_i`` at y = 0, ``b_i`` at y = 3.5, section i spanning
+    x in [i, i + 1] * section_m) with crossovers ``ab_i`` / ``ba_i`` over every section: from the end of any
+    section one may go straight or cross, so k sections give 2^k lane sequences."""
+    specs: list[LaneSpec] = []
+    for i in range(sections):
+        x0, x1 = i * section_m, (i + 1) * section_m
+        nxt_a = (f"a_{i + 1}", f"ab_{i + 1}") if i + 1 < sections else ()
+        nxt_b = (f"b_{i + 1}", f"ba_{i + 1}") if i + 1 < sections else ()
+        specs.append(LaneSpec(f"a_{i}", straight([x0, 0.0], [x1, 0.0]), nxt_a))
+        specs.append(LaneSpec(f"b_{i}", straight([x0, LANE_W], [x1, LANE_W]), nxt_b))
+        specs.append(LaneSpec(f"ab_{i}", straight([x0, 0.0], [x1, LANE_W]), nxt_b, True))
+        specs.append(LaneSpec(f"ba_{i}", straight([x0, LANE_W], [x1, 0.0]), nxt_a, True))
     return specs

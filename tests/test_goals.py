@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hand_maps import (
+    circular_lane,
+    crossover_ladder,
     fan_out_tree,
     lane_that_ends,
     right_turn_only_approach,
@@ -79,28 +82,98 @@ def test_right_turn_only_lane_has_only_the_right_turn() -> None:
     ]
 
 
-def test_roundabout_terminates_on_the_loop_and_counts_cycles() -> None:
-    graph = LaneGraph.from_specs(roundabout(radius_m=8.0))
-    start = graph.centerline(graph.index_of["ring_0"])[2]
-    paths, stats = propose_goals(graph, start[None], np.array([0.0]))
-    seqs = [paths.lane_ids_of(p, graph) for p in range(paths.num_paths)]
-    assert ["ring_0", "exit_0"] in seqs
-    assert ["ring_0", "ring_1", "ring_2", "ring_3", "exit_3"] in seqs
-    assert stats.cycle_stops >= 1  # ring_3 -> ring_0 closes the loop; only the exit is followed
-    assert all(len(set(s)) == len(s) for s in seqs)  # no lane twice in a path
+def _seqs(paths: GoalPaths, graph: LaneGraph) -> list[tuple[str, ...]]:
+    return sorted(tuple(paths.lane_ids_of(p, graph)) for p in range(paths.num_paths))
 
 
-def test_closed_loop_without_exits_ends_where_it_closes() -> None:
+def test_ring_roundabout_80m_path_goes_around_and_continues() -> None:
+    # a 62.8 m ring (r = 10 m) of four quarters, an exit at the end of each: the walk goes by distance, so the
+    # 80 m paths pass ring_0 a second time and leave by exit_0 or continue on ring_1
+    graph = LaneGraph.from_specs(roundabout(radius_m=10.0))
+    quarter = graph.length_m[graph.index_of["ring_0"]]
+    assert 4 * quarter == pytest.approx(20 * math.pi, abs=0.05)
+    start = graph.centerline(graph.index_of["ring_0"])[6]  # 3 m into ring_0: no other lane within 2 m
+    paths, stats = propose_goals(graph, start[None], np.array([math.pi / 2]))
+    ring = ("ring_0", "ring_1", "ring_2", "ring_3")
+    assert _seqs(paths, graph) == sorted(
+        [
+            ("ring_0", "exit_0"),
+            ("ring_0", "ring_1", "exit_1"),
+            ("ring_0", "ring_1", "ring_2", "exit_2"),
+            ring + ("exit_3",),
+            ring + ("ring_0", "exit_0"),  # 75.5 m of ring before this exit: under 79 m, so it is followed
+            ring + ("ring_0", "ring_1"),  # around and on: covers 79 m on the ring
+        ]
+    )
+    assert stats.truncated_actors == 0 and not paths.capped.any()
+    assert paths.valid.all()  # every path reaches d = 80 m (exits are 100 m long)
+    around = [p for p in range(paths.num_paths) if paths.lane_ids_of(p, graph) == list(ring + ("ring_0", "ring_1"))]
+    pts = paths.points[around[0]]
+    np.testing.assert_allclose(np.hypot(pts[:, 0], pts[:, 1]), 10.0, atol=0.01)  # stays on the ring
+    # it passes its own start again one circumference (62.8 m) later: sample 63 is 0.17 m of arc past it
+    assert np.hypot(*(pts[63] - start)) < 0.2
+
+
+def test_closed_loop_without_exits_goes_around_to_80m() -> None:
     ring = [s for s in roundabout(radius_m=8.0) if s.id.startswith("ring")]
-    ring = [LaneSpec(s.id, s.centerline, (s.successors[0],)) for s in ring]
+    ring = [LaneSpec(s.id, s.centerline, (s.successors[0],)) for s in ring]  # 50.3 m ring, no way out
     graph = LaneGraph.from_specs(ring)
     start = graph.centerline(graph.index_of["ring_0"])[6]
     s0 = graph.cum_m[graph.offsets[graph.index_of["ring_0"]] + 6]
     paths, stats = propose_goals(graph, start[None], np.array([math.pi / 2]))
-    assert paths.num_paths == 1 and stats.cycle_stops == 1
-    assert paths.lane_ids_of(0, graph) == ["ring_0", "ring_1", "ring_2", "ring_3"]
-    assert paths.length_m[0] == pytest.approx(graph.length_m.sum() - s0)
-    assert paths.valid[0].sum() == int(np.floor(graph.length_m.sum() - s0)) + 1
+    assert paths.num_paths == 1 and stats.cycle_stops == 0 and not paths.capped.any()
+    lanes = paths.lane_ids_of(0, graph)
+    assert lanes == ["ring_0", "ring_1", "ring_2", "ring_3", "ring_0", "ring_1", "ring_2"]
+    covered = graph.length_m.sum() + 3 * graph.length_m[0] - s0  # quarters are equal
+    assert covered >= 79.0 and paths.length_m[0] == pytest.approx(covered)
+    assert paths.valid[0].all()
+    np.testing.assert_allclose(np.hypot(*paths.points[0].T), 8.0, atol=0.01)
+
+
+def test_lane_that_is_its_own_successor_repeats_until_80m() -> None:
+    graph = LaneGraph.from_specs(circular_lane(radius_m=5.0))  # 31.4 m around
+    loop_len = float(graph.length_m[0])
+    paths, _ = propose_goals(graph, np.array([[5.3, 0.0]]), np.array([math.pi / 2]))  # projects onto its start
+    assert paths.num_paths == 1 and not paths.capped.any()
+    assert paths.lane_ids_of(0, graph) == ["loop", "loop", "loop"]  # 31.4 + 31.4 + 31.4 >= 79 m
+    assert paths.valid[0].all() and paths.length_m[0] == pytest.approx(3 * loop_len)
+    np.testing.assert_allclose(np.hypot(*paths.points[0].T), 5.0, atol=0.01)
+    chords = np.hypot(*np.diff(paths.points[0], axis=0).T)
+    assert (chords > 0.99).all() and (chords <= 1.0 + 1e-9).all()  # 1 m of arc per sample, across the joints
+
+
+def test_tiny_self_loop_ends_at_the_lane_bound_and_is_flagged() -> None:
+    # adversarial: a 2 cm lane that is its own successor would need 3,950 repeats to reach 80 m
+    specs = [LaneSpec("tiny", np.array([[0.0, 0.0], [0.02, 0.0]]), ("tiny",))]
+    graph = LaneGraph.from_specs(specs)
+    paths, stats = propose_goals(graph, np.array([[0.0, 0.0]]), np.array([0.0]))
+    assert paths.capped.tolist() == [True] and stats.truncated_actors == 1
+    assert paths.num_paths == 1 and len(paths.lanes_of(0)) == 256
+    assert paths.valid[0].sum() == 6  # 256 x 2 cm = 5.12 m: samples at 0..5 m
+    assert np.isfinite(paths.points).all()
+
+
+def test_crossover_ladder_gives_2_to_the_k_paths_up_to_the_cap() -> None:
+    # from 4.5 m before the end of a_0, 8 more sections (each straight or crossing) are needed to cover 79 m
+    graph = LaneGraph.from_specs(crossover_ladder(sections=12))
+    xy = np.array([[5.5, -1.0]])
+    paths, stats = propose_goals(graph, xy, np.zeros(1))
+    assert paths.num_paths == 2**8 and not paths.capped.any() and stats.truncated_actors == 0
+    seqs = _seqs(paths, graph)
+    assert len(set(seqs)) == 2**8 and all(len(s) == 9 and s[0] == "a_0" for s in seqs)
+    assert paths.valid.all()
+    capped, stats_c = propose_goals(graph, xy, np.zeros(1), GoalConfig(max_paths=100))
+    assert capped.num_paths == 100 and capped.capped.tolist() == [True] and stats_c.truncated_actors == 1
+    # the cap keeps a prefix of the canonical order (enumeration limit 4 x 100 of 256 leaves is not reached)
+    keep = {tuple(capped.points[p].round(9).ravel()) for p in range(100)}
+    order = [tuple(paths.points[p].round(9).ravel()) for p in range(paths.num_paths)]
+    assert keep == set(order[:100])
+
+
+def test_ladder_enumeration_limit_flags_the_actor() -> None:
+    graph = LaneGraph.from_specs(crossover_ladder(sections=12))
+    paths, stats = propose_goals(graph, np.array([[5.5, -1.0]]), np.zeros(1), GoalConfig(max_paths=16))
+    assert paths.num_paths == 16 and paths.capped.tolist() == [True] and stats.truncated_actors == 1
 
 
 def test_fan_out_is_capped_and_counted() -> None:
@@ -164,3 +237,28 @@ def test_goal_config_validation() -> None:
     with pytest.raises(ValueError, match="max_paths"):
         GoalConfig(max_paths=0)
     assert GoalConfig().num_points == 80
+
+
+def test_capped_rows_are_flagged_in_the_shards_and_counted(tmp_path: Path) -> None:
+    from goalnet_data.config import FeatureConfig
+    from goalnet_data.pipeline.build import build_dataset
+    from goalnet_data.pipeline.config import PipelineConfig
+    from goalnet_data.shards.dataset import open_dataset
+    from goalnet_data.shards.manifest import read_manifest
+    from goalnet_data.testing import ToySource
+
+    cfg = PipelineConfig(features=FeatureConfig(goals=GoalConfig(max_paths=1)))
+    build_dataset(ToySource(2), tmp_path / "ds", cfg, workers=1)
+    table = open_dataset(str(tmp_path / "ds")).read_all()
+    flag = np.asarray(table.column("goals_capped").to_pylist())
+    n_goals = np.asarray(table.column("num_goals").to_pylist())
+    assert flag.any() and not flag.all()
+    assert (n_goals[flag] == 1).all()  # capped at one path
+    # the flag is exactly "the actor has more than one distinct goal path", recomputed without the cap
+    lanes = ToySource(2).load("toy-0").scene.lanes
+    sel = np.flatnonzero(np.asarray(table.column("scene_id").to_pylist()) == "toy-0")
+    poses = np.asarray(table.column("world_from_actor").to_pylist())[sel]
+    full, _ = propose_goals(lanes, poses[:, :2], poses[:, 2])
+    np.testing.assert_array_equal(flag[sel], full.counts() > 1)
+    st = read_manifest(tmp_path / "ds").raw["statistics"]
+    assert st["goals_capped_rows"] == int(flag.sum()) == st["goal_paths_truncated_actors"]

@@ -93,6 +93,7 @@ def feature_rows(
         "neighbors_speed": fixed_tensor(nb.speed.astype(np.float32), _F32),
         "neighbors_valid": fixed_tensor(nb.valid, pa.bool_()),
         "num_goals": pa.array(np.diff(po).astype(np.int32)),
+        "goals_capped": pa.array(np.asarray(g.capped, dtype=bool)),
         "goal_paths_xy": ragged_tensor(actor_from_world(g.points, path_pose).astype(np.float32), po, _F32),
         "goal_paths_valid": ragged_tensor(g.valid, po, pa.bool_()),
         "goal_path_length_m": ragged_tensor(g.length_m.astype(np.float32), po, _F32),

@@ -28,6 +28,7 @@ class BuildStats:
     truncated_actors: int = 0
     cycle_stops: int = 0
     duplicates_removed: int = 0
+    goals_capped_rows: int = 0
 
     def add_rows(self, table: pa.Table | pa.RecordBatch) -> None:
         """Count rows of a batch with the shard schema."""
@@ -48,6 +49,7 @@ class BuildStats:
         self.full_future_rows += int(full.sum())
         self.moving_rows += int((full & (disp >= 1.0)).sum())
         self.label_valid_rows += int(np.asarray(table.column("label_valid").to_numpy(zero_copy_only=False)).sum())
+        self.goals_capped_rows += int(np.asarray(table.column("goals_capped").to_numpy(zero_copy_only=False)).sum())
 
     def merge(self, other: BuildStats) -> None:
         """Add ``other`` into this."""
@@ -82,5 +84,6 @@ class BuildStats:
             "goal_paths_truncated_actors": self.truncated_actors,
             "goal_cycle_stops": self.cycle_stops,
             "goal_duplicates_removed": self.duplicates_removed,
+            "goals_capped_rows": self.goals_capped_rows,
             "counters": self.to_dict(),
         }

@@ -24,7 +24,7 @@ import pyarrow as pa
 from goalnet_data.errors import SchemaVersionError
 
 SCHEMA_NAME = "goalnet.actor_sample"
-SCHEMA_VERSION = "1.0.0"
+SCHEMA_VERSION = "1.1.0"
 METADATA_KEY = b"goalnet"
 
 HISTORY_POINTS = 5  # 2 s at 2 Hz plus the current position
@@ -102,6 +102,11 @@ COLUMNS: tuple[Column, ...] = (
     Column("neighbors_valid", tensor(pa.bool_(), (NEIGHBORS,)), "slot filled"),
     # goals (N per row)
     Column("num_goals", pa.int32(), "N, number of goal paths (may be 0)"),
+    Column(
+        "goals_capped",
+        pa.bool_(),
+        "some root-to-leaf goal paths are missing: cut by the per-actor cap (GoalConfig.max_paths) or a walk bound",
+    ),
     Column("goal_paths_xy", ragged(tensor(F32, (GOAL_POINTS, 2))), "goal paths, point j at along-track j m"),
     Column("goal_paths_valid", ragged(tensor(pa.bool_(), (GOAL_POINTS,))), "path point exists (a prefix)"),
     Column("goal_path_length_m", ragged(F32), "true path length from its start, m"),

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pyarrow as pa
 import pytest
@@ -28,7 +29,7 @@ def test_metadata_and_version_checks() -> None:
     assert meta["version"] == S.SCHEMA_VERSION and meta["fingerprint"] == S.fingerprint()
     with pytest.raises(SchemaVersionError, match="not a goalnet shard"):
         S.read_metadata(pa.schema([("a", pa.int32())]), "x")
-    with pytest.raises(SchemaVersionError, match=r"2\.0\.0 is not supported.*1\.0\.0"):
+    with pytest.raises(SchemaVersionError, match=r"2\.0\.0 is not supported.*" + re.escape(S.SCHEMA_VERSION)):
         S.check_version(S.SCHEMA_NAME, "2.0.0", "x")
     S.check_version(S.SCHEMA_NAME, "1.7.0", "x")  # newer minor: accepted
     with pytest.raises(SchemaVersionError, match="is not"):
