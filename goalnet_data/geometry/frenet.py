@@ -21,7 +21,7 @@ two points. Padding values are ignored.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,6 +35,10 @@ BoolArray = NDArray[np.bool_]
 
 _TIE_REL = 1e-14
 """Squared distances within this (relative, plus the same in m^2) of the minimum count as ties."""
+
+_BLOCK_ELEMENTS = 1 << 16
+"""Point-segment pairs per block in :func:`_closest_segment` (512 KiB of float64 per temporary, about L2;
+chosen by measurement on a shared machine: 2^16 was the fastest of 2^12 .. 2^17)."""
 
 
 class PathCoordinates(NamedTuple):
@@ -124,6 +128,13 @@ def path_from_world(
     Raises:
         ValueError: degenerate paths (see module docstring) or non-finite points.
     """
+    return _project(points, path, path_valid, extend_ends, blocked=True)
+
+
+def _project(
+    points: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None, extend_ends: bool, blocked: bool
+) -> PathCoordinates:
+    """:func:`path_from_world`; ``blocked=False`` runs the one-expression reference search."""
     q_in = _points(points, "points")
     p_in = np.asarray(path, dtype=np.float64)
     lead = tuple(np.broadcast_shapes(q_in.shape[:-2], p_in.shape[:-2]))
@@ -135,27 +146,29 @@ def path_from_world(
     v = prep.seg_vec  # (..., S, 2)
     len2 = prep.seg_len**2  # (..., S)
     qv = q @ np.swapaxes(v, -1, -2)  # (..., T, S)
-    sv = np.einsum("...si,...si->...s", s0, v)[..., None, :]  # (..., 1, S)
-    qsv = qv - sv  # (q - s0) . v
+    sv = np.einsum("...si,...si->...s", s0, v)  # (..., S)
+    n_seg = v.shape[-2]
     if extend_ends:
-        seg_idx = np.arange(v.shape[-2])
-        lower = np.where(seg_idx == 0, -np.inf, 0.0)  # (S,)
-        upper = np.where(seg_idx == (prep.n_valid[..., None] - 2), np.inf, 1.0)  # (..., S)
-        t = np.clip(qsv / len2[..., None, :], lower, upper[..., None, :])
+        seg_idx = np.arange(n_seg)
+        lower = np.broadcast_to(np.where(seg_idx == 0, -np.inf, 0.0), lead + (n_seg,))
+        upper = np.broadcast_to(np.where(seg_idx == (prep.n_valid[..., None] - 2), np.inf, 1.0), lead + (n_seg,))
     else:
-        t = np.clip(qsv / len2[..., None, :], 0.0, 1.0)  # (..., T, S)
-    # exact squared distance to the closest point of every segment (component-wise, no cancellation)
-    dx = q[..., :, None, 0] - (s0[..., None, :, 0] + t * v[..., None, :, 0])  # (..., T, S)
-    dy = q[..., :, None, 1] - (s0[..., None, :, 1] + t * v[..., None, :, 1])
-    dist2 = dx * dx + dy * dy
-    dist2 = np.where(prep.seg_valid[..., None, :], dist2, np.inf)
-    # first segment within rounding of the minimum: ties (a point equidistant from two parts of the path,
-    # or a closest point on a shared vertex) go to the earlier segment
-    best = dist2.min(axis=-1, keepdims=True)
-    k = np.argmax(dist2 <= best + _TIE_REL * (1.0 + best), axis=-1)  # (..., T)
-    tk = np.take_along_axis(t, k[..., None], axis=-1)[..., 0]
-    s0k = np.take_along_axis(s0, k[..., None], axis=-2)
-    vk = np.take_along_axis(v, k[..., None], axis=-2)
+        lower = np.zeros(lead + (n_seg,))
+        upper = np.ones(lead + (n_seg,))
+    search = _closest_segment if blocked else _closest_segment_dense
+    k = search(q, s0, v, len2, qv, sv, lower, upper, prep.seg_valid)
+    # the closest point on segment k: the same elementwise operations as in the search, so bit for bit the
+    # values that chose k
+    kk = k[..., None]
+    qv_k = np.take_along_axis(qv, kk, axis=-1)[..., 0]
+    sv_k = np.take_along_axis(np.broadcast_to(sv, k.shape[:-1] + (n_seg,)), k, axis=-1)
+    tk = np.clip(
+        (qv_k - sv_k) / np.take_along_axis(len2, k, axis=-1),
+        np.take_along_axis(lower, k, axis=-1),
+        np.take_along_axis(upper, k, axis=-1),
+    )
+    s0k = np.take_along_axis(s0, kk, axis=-2)
+    vk = np.take_along_axis(v, kk, axis=-2)
     lk = np.take_along_axis(prep.seg_len, k, axis=-1)
     ck = np.take_along_axis(prep.cum, k, axis=-1)
     closest = s0k + tk[..., None] * vk
@@ -163,6 +176,75 @@ def path_from_world(
     along = ck + tk * lk
     cross = (vk[..., 0] * d[..., 1] - vk[..., 1] * d[..., 0]) / lk
     return PathCoordinates(along, cross, k.astype(np.int64))
+
+
+def _closest_segment_dense(
+    q: Array, s0: Array, v: Array, len2: Array, qv: Array, sv: Array, lower: Array, upper: Array, seg_valid: BoolArray
+) -> IntArray:
+    """(..., T) index of the first segment within rounding of the closest one, every segment evaluated.
+
+    The exhaustive reference (one broadcast expression per step); :func:`_closest_segment` computes the same.
+    """
+    t = np.clip((qv - sv[..., None, :]) / len2[..., None, :], lower[..., None, :], upper[..., None, :])
+    # exact squared distance to the closest point of every segment (component-wise, no cancellation)
+    dx = q[..., :, None, 0] - (s0[..., None, :, 0] + t * v[..., None, :, 0])  # (..., T, S)
+    dy = q[..., :, None, 1] - (s0[..., None, :, 1] + t * v[..., None, :, 1])
+    dist2 = dx * dx + dy * dy
+    dist2 = np.where(seg_valid[..., None, :], dist2, np.inf)
+    # first segment within rounding of the minimum: ties (a point equidistant from two parts of the path,
+    # or a closest point on a shared vertex) go to the earlier segment
+    best = dist2.min(axis=-1, keepdims=True)
+    out: IntArray = np.argmax(dist2 <= best + _TIE_REL * (1.0 + best), axis=-1)
+    return out
+
+
+def _closest_segment(
+    q: Array, s0: Array, v: Array, len2: Array, qv: Array, sv: Array, lower: Array, upper: Array, seg_valid: BoolArray
+) -> IntArray:
+    """:func:`_closest_segment_dense`, bit for bit, in cache-sized blocks of paths with in-place operations.
+
+    The (T, S) temporaries of a whole batch are far larger than the CPU caches, so the exhaustive version is
+    memory bound; here every step runs on a block that fits in L2 and reuses its buffers. Each value is
+    produced by the same IEEE operations on the same operands (only commuted: ``a + b`` as ``b + a``), so
+    the minimum, the ties and the chosen index are identical.
+    """
+    lead = qv.shape[:-2]
+    n_t, n_seg = qv.shape[-2:]
+    n_b = int(np.prod(lead, dtype=np.int64))
+    out = np.empty((n_b, n_t), dtype=np.int64)
+    if n_b == 0 or n_t == 0:
+        return out.reshape(lead + (n_t,))
+
+    def flat(a: NDArray[Any], tail: tuple[int, ...]) -> NDArray[Any]:
+        return np.broadcast_to(a, lead + tail).reshape((n_b,) + tail)
+
+    qf, s0f, vf = flat(q, (n_t, 2)), flat(s0, (n_seg, 2)), flat(v, (n_seg, 2))
+    qvf, svf, len2f = flat(qv, (n_t, n_seg)), flat(sv, (n_seg,)), flat(len2, (n_seg,))
+    lof, hif, okf = flat(lower, (n_seg,)), flat(upper, (n_seg,)), flat(seg_valid, (n_seg,))
+    step = max(1, _BLOCK_ELEMENTS // (n_t * n_seg))
+    for lo in range(0, n_b, step):
+        hi = min(n_b, lo + step)
+        t = np.subtract(qvf[lo:hi], svf[lo:hi, None, :])  # (q . v) - (s0 . v)
+        t /= len2f[lo:hi, None, :]
+        np.clip(t, lof[lo:hi, None, :], hif[lo:hi, None, :], out=t)
+        dx = t * vf[lo:hi, None, :, 0]
+        dx += s0f[lo:hi, None, :, 0]
+        np.subtract(qf[lo:hi, :, None, 0], dx, out=dx)
+        dy = np.multiply(t, vf[lo:hi, None, :, 1], out=t)
+        dy += s0f[lo:hi, None, :, 1]
+        np.subtract(qf[lo:hi, :, None, 1], dy, out=dy)
+        dx *= dx
+        dy *= dy
+        dx += dy  # dist2
+        ok = okf[lo:hi]
+        if not ok.all():
+            np.copyto(dx, np.inf, where=~ok[:, None, :])
+        best = dx.min(axis=-1, keepdims=True)
+        thr = 1.0 + best
+        thr *= _TIE_REL
+        thr += best  # best + tie_rel * (1 + best)
+        out[lo:hi] = np.argmax(dx <= thr, axis=-1)
+    return out.reshape(lead + (n_t,))
 
 
 def world_from_path(

@@ -180,3 +180,50 @@ def test_non_finite_points_raise() -> None:
         path_from_world(np.array([[np.inf, 0.0]]), path)
     with pytest.raises(ValueError, match="non-finite"):
         world_from_path(np.array([np.nan]), np.array([0.0]), path)
+
+
+@st.composite
+def batches(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Batches of padded paths with many exact ties: integer-grid paths (shared vertices, equidistant
+    segments, loops back onto themselves) and points on a half-metre grid."""
+    n_b = draw(st.integers(1, 6))
+    n_l = draw(st.integers(2, 40))
+    n_t = draw(st.integers(1, 12))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    steps = rng.choice(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]), size=(n_b, n_l - 1))
+    scale = draw(st.sampled_from([1.0, 0.37, 1000.0]))
+    paths = np.concatenate([np.zeros((n_b, 1, 2)), np.cumsum(steps, axis=1)], axis=1) * scale
+    paths += rng.integers(-3, 4, size=(n_b, 1, 2)) * draw(st.sampled_from([0.0, 1.0, 1e5]))
+    valid = np.arange(n_l)[None, :] < rng.integers(2, n_l + 1, size=n_b)[:, None]
+    pts = paths[:, :1] + np.round(rng.uniform(-6, 6, size=(n_b, n_t, 2)) * 2) / 2 * scale
+    return paths, valid, pts, rng.uniform(-1, 1, size=(n_b, n_t, 2))
+
+
+@settings(max_examples=150, deadline=None)
+@given(batches(), st.booleans(), st.booleans())
+def test_blocked_search_is_bit_identical_to_the_one_expression_reference(
+    batch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], extend: bool, jitter: bool
+) -> None:
+    from goalnet_data.geometry import frenet
+
+    paths, valid, pts, noise = batch
+    if jitter:
+        pts = pts + noise
+    old = frenet._BLOCK_ELEMENTS
+    try:
+        for block in (1, 64, old):  # one path per block, a few, and the default
+            frenet._BLOCK_ELEMENTS = block
+            fast = frenet._project(pts, paths, valid, extend, blocked=True)
+            ref = frenet._project(pts, paths, valid, extend, blocked=False)
+            for a, b in zip(fast, ref, strict=True):
+                assert a.dtype == b.dtype and a.shape == b.shape
+                np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))  # bits, not values
+    finally:
+        frenet._BLOCK_ELEMENTS = old
+    # and the reference is the slow loop of the paper's operator
+    if not extend:
+        for b in range(len(paths)):
+            for t, point in enumerate(pts[b]):
+                along, _, _ = slow_project(point, paths[b, valid[b]])
+                assert fast.along_m[b, t] == pytest.approx(along, abs=1e-6 * max(1.0, abs(along)))
