@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.config import RasterConfig
-from goalnet_data.geometry.frenet import path_from_world
+from goalnet_data.geometry.frenet import path_from_world, path_from_world_rows
 from goalnet_data.geometry.polyline import polyline_curvature
 from goalnet_data.goals import GoalPaths
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
@@ -180,23 +180,6 @@ def _paint(
     np.maximum.at(raster.reshape(-1), flat[ok], vals[ok].astype(np.float32))
 
 
-def _project_near(
-    nb_xy: Array, near: NDArray[np.bool_], pts: Array, valid: NDArray[np.bool_]
-) -> tuple[Array, Array, IntArray]:
-    """Project the near neighbours (``near``, (P, K)) onto their paths, in ``np.nonzero(near)`` order.
-
-    Each path is prepared once with all its near neighbours as its points (left-aligned in k order, padded by
-    repeating the first), instead of once per neighbour; paths without near neighbours are skipped.
-    """
-    count = near.sum(axis=1)
-    rows = np.flatnonzero(count)
-    slot = np.argsort(~near[rows], axis=1, kind="stable")[:, : int(count.max())]  # near slots first, in k order
-    filled = np.arange(slot.shape[1])[None, :] < count[rows, None]
-    slot = np.where(filled, slot, slot[:, :1])
-    proj = path_from_world(nb_xy[rows[:, None], slot], pts[rows], valid[rows], extend_ends=True)
-    return proj.along_m[filled], proj.cross_m[filled], proj.segment[filled]
-
-
 def path_rasters(
     paths: GoalPaths,
     neighbors: Neighbors,
@@ -253,7 +236,8 @@ def path_rasters(
         )
         p_idx, k_idx = np.nonzero(near)
         if len(p_idx):
-            a, c, seg_k = _project_near(nb_xy, near, pts, valid)
+            proj = path_from_world_rows(nb_xy[p_idx, k_idx][:, None, :], p_idx, pts, valid, extend_ends=True)
+            a, c, seg_k = proj.along_m[:, 0], proj.cross_m[:, 0], proj.segment[:, 0]
             d_seg = pts[p_idx, seg_k + 1] - pts[p_idx, seg_k]
             d = neighbors.yaw[paths.actor[p_idx], k_idx] - np.arctan2(d_seg[:, 1], d_seg[:, 0])
             half_l = 0.5 * neighbors.length[paths.actor[p_idx], k_idx]
@@ -277,7 +261,7 @@ def path_rasters(
         )
         p_idx, s_idx = np.nonzero(overlap)
         if len(p_idx):
-            proj = path_from_world(controls.sign_polygons[s_idx], pts[p_idx], valid[p_idx], extend_ends=True)
+            proj = path_from_world_rows(controls.sign_polygons[s_idx], p_idx, pts, valid, extend_ends=True)
             _paint(
                 raster,
                 cfg,

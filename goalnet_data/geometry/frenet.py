@@ -138,7 +138,46 @@ def _project(
     q_in = _points(points, "points")
     p_in = np.asarray(path, dtype=np.float64)
     lead = tuple(np.broadcast_shapes(q_in.shape[:-2], p_in.shape[:-2]))
-    prep = _prepare(p_in, path_valid, lead)
+    return _project_prepared(q_in, _prepare(p_in, path_valid, lead), lead, extend_ends, blocked)
+
+
+def path_from_world_rows(
+    points: ArrayLike, rows: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None, extend_ends: bool = False
+) -> PathCoordinates:
+    """:func:`path_from_world` of ``points[m]`` against ``path[rows[m]]``, each path prepared once.
+
+    Equal, bit for bit, to ``path_from_world(points, path[rows], path_valid[rows], extend_ends)`` without
+    copying and re-validating a path for every row that uses it (many neighbours or stop lines per path).
+
+    Args:
+        points: (M, T, 2) world points.
+        rows: (M,) int, the path of each row of points.
+        path: (P, L, 2) paths.
+        path_valid: (P, L) valid prefixes; None means all valid.
+        extend_ends: as in :func:`path_from_world`.
+
+    Returns:
+        :class:`PathCoordinates` with arrays of shape (M, T).
+    """
+    q_in = _points(points, "points")
+    p_in = np.asarray(path, dtype=np.float64)
+    r = np.asarray(rows, dtype=np.int64)
+    if q_in.ndim != 3 or p_in.ndim != 3 or r.shape != q_in.shape[:1]:
+        raise ValueError(f"path_from_world_rows: expected (M, T, 2), (M,), (P, L, 2); got {q_in.shape}, {r.shape}, "
+                         f"{p_in.shape}")  # fmt: skip
+    if len(r) and (r.min() < 0 or r.max() >= len(p_in)):
+        raise ValueError(f"path_from_world_rows: row index outside [0, {len(p_in)})")
+    prep = _prepare(p_in, path_valid, p_in.shape[:1])
+    gathered = _Prepared(
+        prep.path[r], prep.seg_start[r], prep.seg_vec[r], prep.seg_len[r], prep.seg_valid[r], prep.cum[r],
+        prep.n_valid[r],
+    )  # fmt: skip
+    return _project_prepared(q_in, gathered, r.shape, extend_ends, True)
+
+
+def _project_prepared(
+    q_in: Array, prep: _Prepared, lead: tuple[int, ...], extend_ends: bool, blocked: bool
+) -> PathCoordinates:
     q = np.broadcast_to(q_in, lead + q_in.shape[-2:])
     origin = prep.path[..., :1, :]  # local origin keeps the expanded distance formula well conditioned
     q = q - origin  # (..., T, 2)

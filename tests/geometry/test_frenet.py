@@ -227,3 +227,34 @@ def test_blocked_search_is_bit_identical_to_the_one_expression_reference(
             for t, point in enumerate(pts[b]):
                 along, _, _ = slow_project(point, paths[b, valid[b]])
                 assert fast.along_m[b, t] == pytest.approx(along, abs=1e-6 * max(1.0, abs(along)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(batches(), st.booleans(), st.integers(0, 2**32 - 1))
+def test_rows_variant_equals_the_replicated_call_bit_for_bit(
+    batch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], extend: bool, seed: int
+) -> None:
+    from goalnet_data.geometry import path_from_world_rows
+
+    paths, valid, pts, noise = batch
+    rng = np.random.default_rng(seed)
+    rows = rng.integers(0, len(paths), size=int(rng.integers(0, 3 * len(paths) + 1)))
+    q = (pts[rows] + noise[rows])[:, : int(rng.integers(1, pts.shape[1] + 1))]
+    got = path_from_world_rows(q, rows, paths, valid, extend_ends=extend)
+    if len(rows):
+        ref = path_from_world(q, paths[rows], valid[rows], extend_ends=extend)
+    else:
+        ref = tuple(np.zeros((0, q.shape[1]), dtype=a.dtype) for a in got)  # type: ignore[assignment]
+    for a, b in zip(got, ref, strict=True):
+        assert a.shape == b.shape == q.shape[:2]
+        np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def test_rows_variant_checks_its_arguments() -> None:
+    from goalnet_data.geometry import path_from_world_rows
+
+    path = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+    with pytest.raises(ValueError, match="row index"):
+        path_from_world_rows(np.zeros((1, 1, 2)), np.array([1]), path)
+    with pytest.raises(ValueError, match=r"\(M, T, 2\)"):
+        path_from_world_rows(np.zeros((1, 2)), np.array([0]), path)
