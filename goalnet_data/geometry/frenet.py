@@ -36,6 +36,9 @@ BoolArray = NDArray[np.bool_]
 _TIE_REL = 1e-14
 """Squared distances within this (relative, plus the same in m^2) of the minimum count as ties."""
 
+_ROWS_ELEMENTS = 1 << 18
+"""Point-segment pairs per chunk of rows in :func:`path_from_world_rows` (bounds its copies of the paths)."""
+
 _BLOCK_ELEMENTS = 1 << 16
 """Point-segment pairs per block in :func:`_closest_segment` (512 KiB of float64 per temporary, about L2;
 chosen by measurement on a shared machine: 2^16 was the fastest of 2^12 .. 2^17)."""
@@ -168,11 +171,19 @@ def path_from_world_rows(
     if len(r) and (r.min() < 0 or r.max() >= len(p_in)):
         raise ValueError(f"path_from_world_rows: row index outside [0, {len(p_in)})")
     prep = _prepare(p_in, path_valid, p_in.shape[:1])
-    gathered = _Prepared(
-        prep.path[r], prep.seg_start[r], prep.seg_vec[r], prep.seg_len[r], prep.seg_valid[r], prep.cum[r],
-        prep.n_valid[r],
-    )  # fmt: skip
-    return _project_prepared(q_in, gathered, r.shape, extend_ends, True)
+    n_t = q_in.shape[1]
+    parts: list[PathCoordinates] = []
+    step = max(1, _ROWS_ELEMENTS // max(1, n_t * p_in.shape[1]))
+    for lo in range(0, max(len(r), 1), step):  # bounded memory: the rows' copies of their paths, a chunk at a time
+        rr = r[lo : lo + step]
+        gathered = _Prepared(
+            prep.path[rr], prep.seg_start[rr], prep.seg_vec[rr], prep.seg_len[rr], prep.seg_valid[rr], prep.cum[rr],
+            prep.n_valid[rr],
+        )  # fmt: skip
+        parts.append(_project_prepared(q_in[lo : lo + step], gathered, rr.shape, extend_ends, True))
+    if len(parts) == 1:
+        return parts[0]
+    return PathCoordinates(*(np.concatenate([getattr(c, f) for c in parts]) for f in PathCoordinates._fields))
 
 
 def _project_prepared(

@@ -240,7 +240,14 @@ def test_rows_variant_equals_the_replicated_call_bit_for_bit(
     rng = np.random.default_rng(seed)
     rows = rng.integers(0, len(paths), size=int(rng.integers(0, 3 * len(paths) + 1)))
     q = (pts[rows] + noise[rows])[:, : int(rng.integers(1, pts.shape[1] + 1))]
-    got = path_from_world_rows(q, rows, paths, valid, extend_ends=extend)
+    from goalnet_data.geometry import frenet
+
+    old = frenet._ROWS_ELEMENTS
+    try:
+        frenet._ROWS_ELEMENTS = int(rng.integers(1, 200))  # several chunks of rows
+        got = path_from_world_rows(q, rows, paths, valid, extend_ends=extend)
+    finally:
+        frenet._ROWS_ELEMENTS = old
     if len(rows):
         ref = path_from_world(q, paths[rows], valid[rows], extend_ends=extend)
     else:
