@@ -4,7 +4,8 @@ Built on the hand-made dataroot of ``tests/sources/nuscenes/nuscenes_handmade.py
 scheme and map-expansion layout); only the map's lanes and the scene's cars are replaced:
 
 - a ladder: two parallel lanes 3.5 m apart in ``SECTIONS`` sections of ``SECTION_M`` metres, with a crossover in
-  each direction over every section, so an 80 m goal path makes 5 binary choices (2^5 = 32 lane sequences);
+  each direction over every section, so an 80 m goal path makes 3 or 4 binary choices (8 or 16 lane sequences
+  per starting lane; near a section's end the crossovers are starting lanes too);
 - a roundabout: a 62.8 m ring (r = 10 m) of four quarter arcs, an entry and a tangential exit at each quarter.
 
 Cars drive along the ladder rails and around the ring at 8-12 m/s in ``SCENES`` scenes of ``FRAMES`` keyframes.
@@ -23,14 +24,14 @@ sys.path.insert(0, str(ROOT / "tests" / "sources" / "nuscenes"))
 
 import nuscenes_handmade as hm  # noqa: E402
 
-SECTIONS = 14
-SECTION_M = 16.0
+SECTIONS = 12
+SECTION_M = 20.0
 LANE_W = 3.5
 RING_C = (320.0, 60.0)
 RING_R = 10.0
-SCENES = 6
+SCENES = 4
 FRAMES = 20
-CARS_PER_SCENE = 30
+CARS_PER_SCENE = 24
 
 
 def _straight(x0: float, y0: float, x1: float, y1: float) -> list[dict[str, Any]]:
