@@ -121,3 +121,24 @@ def test_curvature_channel() -> None:
     kappa = r[0, RasterChannel.CURVATURE]
     np.testing.assert_allclose(kappa[1:70], 1.0 / radius, rtol=0.02)
     assert (kappa[:, 0] == kappa[:, 3]).all()
+
+
+def test_near_neighbour_projection_equals_one_projection_per_neighbour() -> None:
+    from goalnet_data.geometry.frenet import path_from_world
+    from goalnet_data.raster import _project_near
+
+    rng = np.random.default_rng(3)
+    n_p, n_k, n_l = 7, 9, 30
+    pts = np.cumsum(rng.uniform(0.5, 1.5, size=(n_p, n_l, 2)), axis=1)
+    valid = np.arange(n_l)[None, :] < rng.integers(2, n_l + 1, size=n_p)[:, None]
+    nb_xy = pts[:, :1] + rng.uniform(-5, 25, size=(n_p, n_k, 2))
+    near = rng.random((n_p, n_k)) < 0.4
+    near[2] = False  # a path without near neighbours
+    near[4] = [True] + [False] * (n_k - 1)  # and one with a single one
+    a, c, seg = _project_near(nb_xy, near, pts, valid)
+    p_idx, k_idx = np.nonzero(near)
+    assert len(a) == len(p_idx)
+    for i, (p, k) in enumerate(zip(p_idx.tolist(), k_idx.tolist(), strict=True)):
+        ref = path_from_world(nb_xy[p, k][None], pts[p], valid[p], extend_ends=True)
+        assert seg[i] == ref.segment[0]
+        assert a[i] == pytest.approx(ref.along_m[0], abs=1e-9) and c[i] == pytest.approx(ref.cross_m[0], abs=1e-9)

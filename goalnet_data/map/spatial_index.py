@@ -182,7 +182,10 @@ class SegmentGrid:
         seg = self._cell_segments[first + np.arange(len(q_seg), dtype=np.int64)]
         if len(seg) == 0:
             return empty
-        pair = np.unique(q_seg * np.int64(len(self._a)) + seg)  # a segment can sit in several cells of a query
+        # a segment can sit in several cells of a query; sort + mask is np.unique's result, without its hash
+        # table (25x slower on these nearly sorted keys with numpy 2.4)
+        pair = np.sort(q_seg * np.int64(len(self._a)) + seg)
+        pair = pair[np.concatenate([[True], pair[1:] != pair[:-1]])]
         q_seg, seg = pair // len(self._a), pair % len(self._a)
         a, v = self._a[seg], self._v[seg]
         dx, dy = pts[q_seg, 0] - a[:, 0], pts[q_seg, 1] - a[:, 1]
