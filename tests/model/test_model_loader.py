@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import torch
 
 from goalnet_data.errors import SchemaVersionError
 from goalnet_data.shards.dataset import open_dataset
+from goalnet_data.shards.schema import SCHEMA_VERSION
 from goalnet_model.batch import batch_from_arrow
 from goalnet_model.bev import bev_rasters
 from goalnet_model.config import BevConfig
@@ -105,7 +107,7 @@ def test_another_schema_major_version_is_refused(toy_shards: Path, tmp_path: Pat
     manifest = json.loads((copy / "manifest.json").read_text())
     manifest["schema"]["version"] = "2.0.0"
     (copy / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(SchemaVersionError, match=r"2\.0\.0.*1\.0\.0"):
+    with pytest.raises(SchemaVersionError, match=r"2\.0\.0.*" + re.escape(SCHEMA_VERSION)):
         ShardStream(str(copy), 32)
 
 

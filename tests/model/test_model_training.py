@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 import torch
 
 from goalnet_data.errors import SchemaVersionError
+from goalnet_data.shards.schema import SCHEMA_VERSION
 from goalnet_model.checkpoint import CheckpointError, load_checkpoint, read_meta
 from goalnet_model.cli import eval_main, train_main
 from goalnet_model.config import ModelConfig, ModelKind, TrainConfig
@@ -77,7 +79,7 @@ def test_checkpoint_from_another_schema_major_is_refused(toy_shards: Path, tmp_p
     sidecar = json.loads((run / "checkpoint.json").read_text())
     sidecar["schema"]["version"] = "2.1.0"
     (run / "checkpoint.json").write_text(json.dumps(sidecar))
-    with pytest.raises(SchemaVersionError, match=r"2\.1\.0.*1\.0\.0"):
+    with pytest.raises(SchemaVersionError, match=r"2\.1\.0.*" + re.escape(SCHEMA_VERSION)):
         read_meta(run)
     sidecar["schema"]["version"] = "1.0.0"
     sidecar["weights"]["sha256"] = "sha256:0"
