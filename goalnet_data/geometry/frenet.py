@@ -176,8 +176,8 @@ def path_from_world_rows(
     step = max(1, _ROWS_ELEMENTS // max(1, n_t * p_in.shape[1]))
     for lo in range(0, max(len(r), 1), step):  # bounded memory: the rows' copies of their paths, a chunk at a time
         rr = r[lo : lo + step]
-        gathered = _Prepared(
-            prep.path[rr], prep.seg_start[rr], prep.seg_vec[rr], prep.seg_len[rr], prep.seg_valid[rr], prep.cum[rr],
+        gathered = _Prepared(  # the projection needs only the first point of each path (its local origin)
+            prep.path[rr, :1], prep.seg_start[rr], prep.seg_vec[rr], prep.seg_len[rr], prep.seg_valid[rr], prep.cum[rr],
             prep.n_valid[rr],
         )  # fmt: skip
         parts.append(_project_prepared(q_in[lo : lo + step], gathered, rr.shape, extend_ends, True))
