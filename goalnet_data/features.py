@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from goalnet_data.config import FeatureConfig
-from goalnet_data.geometry.frenet import path_from_world, path_from_world_rows
+from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked
 from goalnet_data.goals import GoalPaths, GoalStats, propose_goals
 from goalnet_data.kinematics import AgentStates, estimate_states
 from goalnet_data.labels import PathLabels, auto_label
@@ -198,11 +198,8 @@ def compute_features(
         along_f = ext.along_m[:, r:]
         cross_future = ext.cross_m[:, r:].copy()
         past = (along_f < 0.0) | (along_f > length[:, None])
-        p_idx, t_idx = np.nonzero(past)
-        if len(p_idx):
-            paper = path_from_world_rows(fut_xy[goals.actor[p_idx], t_idx][:, None, :], p_idx, goals.points,
-                                         goals.valid)  # fmt: skip
-            cross_future[p_idx, t_idx] = paper.cross_m[:, 0]
+        if past.any():  # each path's past-the-end points in one projection
+            cross_future[past] = path_from_world_masked(fut_xy[goals.actor], past, goals.points, goals.valid).cross_m
     else:
         rollout_ac = np.zeros((0, r, 2))
         future_ac = np.zeros((0, f, 2))

@@ -124,8 +124,7 @@ def test_curvature_channel() -> None:
 
 
 def test_near_neighbour_projection_equals_one_projection_per_neighbour() -> None:
-    from goalnet_data.geometry.frenet import path_from_world
-    from goalnet_data.raster import _project_near
+    from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked
 
     rng = np.random.default_rng(3)
     n_p, n_k, n_l = 7, 9, 30
@@ -135,7 +134,7 @@ def test_near_neighbour_projection_equals_one_projection_per_neighbour() -> None
     near = rng.random((n_p, n_k)) < 0.4
     near[2] = False  # a path without near neighbours
     near[4] = [True] + [False] * (n_k - 1)  # and one with a single one
-    a, c, seg = _project_near(nb_xy, near, pts, valid)
+    a, c, seg = path_from_world_masked(nb_xy, near, pts, valid, extend_ends=True)
     p_idx, k_idx = np.nonzero(near)
     assert len(a) == len(p_idx)
     for i, (p, k) in enumerate(zip(p_idx.tolist(), k_idx.tolist(), strict=True)):

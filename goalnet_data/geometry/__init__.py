@@ -13,7 +13,7 @@ Conventions, written once:
   ``ValueError``; no function returns NaN for finite, valid input.
 """
 
-from goalnet_data.geometry.frenet import path_from_world, path_from_world_rows, world_from_path
+from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked, path_from_world_rows, world_from_path
 from goalnet_data.geometry.polyline import (
     arc_lengths,
     check_polyline,
@@ -28,6 +28,7 @@ __all__ = [
     "arc_lengths",
     "check_polyline",
     "path_from_world",
+    "path_from_world_masked",
     "path_from_world_rows",
     "polyline_curvature",
     "remove_repeated_points",

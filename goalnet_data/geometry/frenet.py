@@ -186,6 +186,45 @@ def path_from_world_rows(
     return PathCoordinates(*(np.concatenate([getattr(c, f) for c in parts]) for f in PathCoordinates._fields))
 
 
+def path_from_world_masked(
+    points: ArrayLike, mask: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None, extend_ends: bool = False
+) -> PathCoordinates:
+    """:func:`path_from_world` of the points ``points[p, k]`` where ``mask[p, k]``, against path p.
+
+    Each path takes all its selected points in one projection (left-aligned in k order, padded by repeating the
+    first; paths with none are skipped): one matrix product per path and no copy of the path per point. The
+    same formula as one projection per point; BLAS may round the (q . v) products of a many-point product in
+    another last bit than those of a one-point product.
+
+    Args:
+        points: (P, K, 2) world points.
+        mask: (P, K) bool, the points to project.
+        path: (P, L, 2) paths.
+        path_valid: (P, L) valid prefixes; None means all valid.
+        extend_ends: as in :func:`path_from_world`.
+
+    Returns:
+        :class:`PathCoordinates` of shape (M,), in ``np.nonzero(mask)`` order.
+    """
+    q = np.asarray(points, dtype=np.float64)
+    m = np.asarray(mask, dtype=bool)
+    p_in = np.asarray(path, dtype=np.float64)
+    if q.ndim != 3 or m.shape != q.shape[:2] or p_in.ndim != 3 or len(p_in) != len(q):
+        raise ValueError(f"path_from_world_masked: expected (P, K, 2), (P, K), (P, L, 2); got {q.shape}, "
+                         f"{m.shape}, {p_in.shape}")  # fmt: skip
+    valid = None if path_valid is None else np.asarray(path_valid, dtype=bool)
+    count = m.sum(axis=1)
+    rows = np.flatnonzero(count)
+    if len(rows) == 0:
+        empty = np.zeros(0)
+        return PathCoordinates(empty, empty.copy(), np.zeros(0, dtype=np.int64))
+    slot = np.argsort(~m[rows], axis=1, kind="stable")[:, : int(count.max())]  # selected first, in k order
+    filled = np.arange(slot.shape[1])[None, :] < count[rows, None]
+    slot = np.where(filled, slot, slot[:, :1])
+    proj = path_from_world(q[rows[:, None], slot], p_in[rows], None if valid is None else valid[rows], extend_ends)
+    return PathCoordinates(proj.along_m[filled], proj.cross_m[filled], proj.segment[filled])
+
+
 def _project_prepared(
     q_in: Array, prep: _Prepared, lead: tuple[int, ...], extend_ends: bool, blocked: bool
 ) -> PathCoordinates:

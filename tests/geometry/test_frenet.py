@@ -265,3 +265,28 @@ def test_rows_variant_checks_its_arguments() -> None:
         path_from_world_rows(np.zeros((1, 1, 2)), np.array([1]), path)
     with pytest.raises(ValueError, match=r"\(M, T, 2\)"):
         path_from_world_rows(np.zeros((1, 2)), np.array([0]), path)
+
+
+def test_masked_variant_equals_one_projection_per_point() -> None:
+    from goalnet_data.geometry import path_from_world_masked
+
+    rng = np.random.default_rng(11)
+    paths = np.cumsum(rng.uniform(0.5, 1.5, size=(5, 12, 2)), axis=1)
+    valid = np.arange(12)[None, :] < np.array([12, 3, 7, 12, 2])[:, None]
+    pts = paths[:, :1] + rng.uniform(-4, 16, size=(5, 6, 2))
+    mask = rng.random((5, 6)) < 0.5
+    mask[1] = False
+    mask[3] = [False, True, False, False, False, False]
+    for extend in (False, True):
+        got = path_from_world_masked(pts, mask, paths, valid, extend_ends=extend)
+        p_idx, k_idx = np.nonzero(mask)
+        assert got.along_m.shape == got.cross_m.shape == got.segment.shape == (len(p_idx),)
+        for i, (p, k) in enumerate(zip(p_idx.tolist(), k_idx.tolist(), strict=True)):
+            ref = path_from_world(pts[p, k][None], paths[p], valid[p], extend_ends=extend)
+            assert got.segment[i] == ref.segment[0]
+            assert got.along_m[i] == pytest.approx(ref.along_m[0], abs=1e-9)
+            assert got.cross_m[i] == pytest.approx(ref.cross_m[0], abs=1e-9)
+    none = path_from_world_masked(pts, np.zeros((5, 6), dtype=bool), paths, valid)
+    assert none.along_m.shape == (0,) and none.segment.dtype == np.int64
+    with pytest.raises(ValueError, match=r"\(P, K\)"):
+        path_from_world_masked(pts, mask[:, :2], paths, valid)
