@@ -192,7 +192,8 @@ def path_from_world_masked(
     """:func:`path_from_world` of the points ``points[p, k]`` where ``mask[p, k]``, against path p.
 
     Each path takes all its selected points in one projection (left-aligned in k order, padded by repeating the
-    first; paths with none are skipped): one matrix product per path and no copy of the path per point. The
+    first, paths bucketed by their number of points; paths with none are skipped): one matrix product per path
+    and no copy of the path per point. The
     same formula as one projection per point; BLAS may round the (q . v) products of a many-point product in
     another last bit than those of a one-point product.
 
@@ -214,15 +215,21 @@ def path_from_world_masked(
                          f"{m.shape}, {p_in.shape}")  # fmt: skip
     valid = None if path_valid is None else np.asarray(path_valid, dtype=bool)
     count = m.sum(axis=1)
+    start = np.cumsum(count) - count  # where each path's points go in the output (np.nonzero order)
+    n_out = int(count.sum())
+    along, cross, segment = np.zeros(n_out), np.zeros(n_out), np.zeros(n_out, dtype=np.int64)
     rows = np.flatnonzero(count)
-    if len(rows) == 0:
-        empty = np.zeros(0)
-        return PathCoordinates(empty, empty.copy(), np.zeros(0, dtype=np.int64))
-    slot = np.argsort(~m[rows], axis=1, kind="stable")[:, : int(count.max())]  # selected first, in k order
-    filled = np.arange(slot.shape[1])[None, :] < count[rows, None]
-    slot = np.where(filled, slot, slot[:, :1])
-    proj = path_from_world(q[rows[:, None], slot], p_in[rows], None if valid is None else valid[rows], extend_ends)
-    return PathCoordinates(proj.along_m[filled], proj.cross_m[filled], proj.segment[filled])
+    # paths bucketed by their number of points (1, 2, 3-4, 5-8, ...) so that padding stays under half a bucket
+    bucket = np.ceil(np.log2(count[rows])).astype(np.int64)
+    for b in np.unique(bucket).tolist():
+        rb = rows[bucket == b]
+        slot = np.argsort(~m[rb], axis=1, kind="stable")[:, : int(count[rb].max())]  # selected first, in k order
+        filled = np.arange(slot.shape[1])[None, :] < count[rb, None]
+        slot = np.where(filled, slot, slot[:, :1])
+        proj = path_from_world(q[rb[:, None], slot], p_in[rb], None if valid is None else valid[rb], extend_ends)
+        pos = (start[rb, None] + np.arange(slot.shape[1])[None, :])[filled]
+        along[pos], cross[pos], segment[pos] = proj.along_m[filled], proj.cross_m[filled], proj.segment[filled]
+    return PathCoordinates(along, cross, segment)
 
 
 def _project_prepared(

@@ -275,8 +275,10 @@ def test_masked_variant_equals_one_projection_per_point() -> None:
     valid = np.arange(12)[None, :] < np.array([12, 3, 7, 12, 2])[:, None]
     pts = paths[:, :1] + rng.uniform(-4, 16, size=(5, 6, 2))
     mask = rng.random((5, 6)) < 0.5
+    mask[0] = True  # six points: the 5-8 bucket
     mask[1] = False
-    mask[3] = [False, True, False, False, False, False]
+    mask[3] = [False, True, False, False, False, False]  # one point: the 1 bucket
+    mask[4] = [True, False, False, True, False, True]  # three: the 3-4 bucket
     for extend in (False, True):
         got = path_from_world_masked(pts, mask, paths, valid, extend_ends=extend)
         p_idx, k_idx = np.nonzero(mask)
