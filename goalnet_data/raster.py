@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.config import RasterConfig
-from goalnet_data.geometry.frenet import path_from_world
+from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked, path_from_world_rows
 from goalnet_data.geometry.polyline import polyline_curvature
 from goalnet_data.goals import GoalPaths
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
@@ -236,8 +236,7 @@ def path_rasters(
         )
         p_idx, k_idx = np.nonzero(near)
         if len(p_idx):
-            proj = path_from_world(nb_xy[p_idx, k_idx][:, None, :], pts[p_idx], valid[p_idx], extend_ends=True)
-            a, c, seg_k = proj.along_m[:, 0], proj.cross_m[:, 0], proj.segment[:, 0]
+            a, c, seg_k = path_from_world_masked(nb_xy, near, pts, valid, extend_ends=True)
             d_seg = pts[p_idx, seg_k + 1] - pts[p_idx, seg_k]
             d = neighbors.yaw[paths.actor[p_idx], k_idx] - np.arctan2(d_seg[:, 1], d_seg[:, 0])
             half_l = 0.5 * neighbors.length[paths.actor[p_idx], k_idx]
@@ -261,7 +260,7 @@ def path_rasters(
         )
         p_idx, s_idx = np.nonzero(overlap)
         if len(p_idx):
-            proj = path_from_world(controls.sign_polygons[s_idx], pts[p_idx], valid[p_idx], extend_ends=True)
+            proj = path_from_world_rows(controls.sign_polygons[s_idx], p_idx, pts, valid, extend_ends=True)
             _paint(
                 raster,
                 cfg,

@@ -113,6 +113,7 @@ def feature_rows(
         "neighbors_past_xy": fixed_tensor(quantize(nb_past, f.map_context), _F32),
         "neighbors_past_valid": fixed_tensor(nb_past_ok, pa.bool_()),
         "num_goals": pa.array(np.diff(po).astype(np.int32)),
+        "goals_capped": pa.array(np.asarray(g.capped, dtype=bool)),
         "goal_paths_xy": ragged_tensor(actor_from_world(g.points, path_pose).astype(np.float32), po, _F32),
         "goal_paths_valid": ragged_tensor(g.valid, po, pa.bool_()),
         "goal_path_length_m": ragged_tensor(g.length_m.astype(np.float32), po, _F32),

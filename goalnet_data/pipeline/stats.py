@@ -12,7 +12,15 @@ import pyarrow as pa
 from goalnet_data.shards.selection import Selection, count_selected
 from goalnet_data.shards.tensors import ragged_to_numpy
 
-ROW_COLUMNS = ("num_goals", "goal_followed", "has_full_future", "future_displacement_m", "label_valid", "is_parked")
+ROW_COLUMNS = (
+    "num_goals",
+    "goals_capped",
+    "goal_followed",
+    "has_full_future",
+    "future_displacement_m",
+    "label_valid",
+    "is_parked",
+)
 """The columns :meth:`BuildStats.add_rows` reads (a reader can recompute the row counters from these alone)."""
 
 
@@ -28,6 +36,7 @@ ROW_COUNTERS = (
     "label_valid_rows",
     "train_selected_rows",
     "eval_selected_rows",
+    "goals_capped_rows",
 )
 """The counters :meth:`BuildStats.add_rows` derives from the rows alone (verified against the shards on read)."""
 
@@ -47,6 +56,7 @@ class BuildStats:
     label_valid_rows: int = 0
     train_selected_rows: int = 0
     eval_selected_rows: int = 0
+    goals_capped_rows: int = 0
     # not recomputable from the rows (the goal search's own counts):
     truncated_actors: int = 0
     cycle_stops: int = 0
@@ -73,6 +83,7 @@ class BuildStats:
         self.label_valid_rows += int(np.asarray(table.column("label_valid").to_numpy(zero_copy_only=False)).sum())
         self.train_selected_rows += count_selected(table, Selection.TRAIN)
         self.eval_selected_rows += count_selected(table, Selection.EVAL)
+        self.goals_capped_rows += int(np.asarray(table.column("goals_capped").to_numpy(zero_copy_only=False)).sum())
 
     def row_counters(self) -> dict[str, int]:
         """The counters :meth:`add_rows` computes (a reader can check these against the shards)."""
@@ -111,5 +122,6 @@ class BuildStats:
             "goal_paths_truncated_actors": self.truncated_actors,
             "goal_cycle_stops": self.cycle_stops,
             "goal_duplicates_removed": self.duplicates_removed,
+            "goals_capped_rows": self.goals_capped_rows,
             "counters": self.to_dict(),
         }

@@ -113,6 +113,11 @@ COLUMNS: tuple[Column, ...] = (
     ),
     # goals (N per row)
     Column("num_goals", pa.int32(), "N, number of goal paths (may be 0)"),
+    Column(
+        "goals_capped",
+        pa.bool_(),
+        "some root-to-leaf goal paths are missing: cut by the per-actor cap (GoalConfig.max_paths) or a walk bound",
+    ),
     Column("goal_paths_xy", ragged(tensor(F32, (GOAL_POINTS, 2))), "goal paths, point j at along-track j m"),
     Column("goal_paths_valid", ragged(tensor(pa.bool_(), (GOAL_POINTS,))), "path point exists (a prefix)"),
     Column("goal_path_length_m", ragged(F32), "true path length from its start, m"),

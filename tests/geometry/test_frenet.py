@@ -180,3 +180,115 @@ def test_non_finite_points_raise() -> None:
         path_from_world(np.array([[np.inf, 0.0]]), path)
     with pytest.raises(ValueError, match="non-finite"):
         world_from_path(np.array([np.nan]), np.array([0.0]), path)
+
+
+@st.composite
+def batches(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Batches of padded paths with many exact ties: integer-grid paths (shared vertices, equidistant
+    segments, loops back onto themselves) and points on a half-metre grid."""
+    n_b = draw(st.integers(1, 6))
+    n_l = draw(st.integers(2, 40))
+    n_t = draw(st.integers(1, 12))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    steps = rng.choice(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]), size=(n_b, n_l - 1))
+    scale = draw(st.sampled_from([1.0, 0.37, 1000.0]))
+    paths = np.concatenate([np.zeros((n_b, 1, 2)), np.cumsum(steps, axis=1)], axis=1) * scale
+    paths += rng.integers(-3, 4, size=(n_b, 1, 2)) * draw(st.sampled_from([0.0, 1.0, 1e5]))
+    valid = np.arange(n_l)[None, :] < rng.integers(2, n_l + 1, size=n_b)[:, None]
+    pts = paths[:, :1] + np.round(rng.uniform(-6, 6, size=(n_b, n_t, 2)) * 2) / 2 * scale
+    return paths, valid, pts, rng.uniform(-1, 1, size=(n_b, n_t, 2))
+
+
+@settings(max_examples=150, deadline=None)
+@given(batches(), st.booleans(), st.booleans())
+def test_blocked_search_is_bit_identical_to_the_one_expression_reference(
+    batch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], extend: bool, jitter: bool
+) -> None:
+    from goalnet_data.geometry import frenet
+
+    paths, valid, pts, noise = batch
+    if jitter:
+        pts = pts + noise
+    old = frenet._BLOCK_ELEMENTS
+    try:
+        for block in (1, 64, old):  # one path per block, a few, and the default
+            frenet._BLOCK_ELEMENTS = block
+            fast = frenet._project(pts, paths, valid, extend, blocked=True)
+            ref = frenet._project(pts, paths, valid, extend, blocked=False)
+            for a, b in zip(fast, ref, strict=True):
+                assert a.dtype == b.dtype and a.shape == b.shape
+                np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))  # bits, not values
+    finally:
+        frenet._BLOCK_ELEMENTS = old
+    # and the reference is the slow loop of the paper's operator
+    if not extend:
+        for b in range(len(paths)):
+            for t, point in enumerate(pts[b]):
+                along, _, _ = slow_project(point, paths[b, valid[b]])
+                assert fast.along_m[b, t] == pytest.approx(along, abs=1e-6 * max(1.0, abs(along)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(batches(), st.booleans(), st.integers(0, 2**32 - 1))
+def test_rows_variant_equals_the_replicated_call_bit_for_bit(
+    batch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], extend: bool, seed: int
+) -> None:
+    from goalnet_data.geometry import path_from_world_rows
+
+    paths, valid, pts, noise = batch
+    rng = np.random.default_rng(seed)
+    rows = rng.integers(0, len(paths), size=int(rng.integers(0, 3 * len(paths) + 1)))
+    q = (pts[rows] + noise[rows])[:, : int(rng.integers(1, pts.shape[1] + 1))]
+    from goalnet_data.geometry import frenet
+
+    old = frenet._ROWS_ELEMENTS
+    try:
+        frenet._ROWS_ELEMENTS = int(rng.integers(1, 200))  # several chunks of rows
+        got = path_from_world_rows(q, rows, paths, valid, extend_ends=extend)
+    finally:
+        frenet._ROWS_ELEMENTS = old
+    if len(rows):
+        ref = path_from_world(q, paths[rows], valid[rows], extend_ends=extend)
+    else:
+        ref = tuple(np.zeros((0, q.shape[1]), dtype=a.dtype) for a in got)  # type: ignore[assignment]
+    for a, b in zip(got, ref, strict=True):
+        assert a.shape == b.shape == q.shape[:2]
+        np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def test_rows_variant_checks_its_arguments() -> None:
+    from goalnet_data.geometry import path_from_world_rows
+
+    path = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+    with pytest.raises(ValueError, match="row index"):
+        path_from_world_rows(np.zeros((1, 1, 2)), np.array([1]), path)
+    with pytest.raises(ValueError, match=r"\(M, T, 2\)"):
+        path_from_world_rows(np.zeros((1, 2)), np.array([0]), path)
+
+
+def test_masked_variant_equals_one_projection_per_point() -> None:
+    from goalnet_data.geometry import path_from_world_masked
+
+    rng = np.random.default_rng(11)
+    paths = np.cumsum(rng.uniform(0.5, 1.5, size=(5, 12, 2)), axis=1)
+    valid = np.arange(12)[None, :] < np.array([12, 3, 7, 12, 2])[:, None]
+    pts = paths[:, :1] + rng.uniform(-4, 16, size=(5, 6, 2))
+    mask = rng.random((5, 6)) < 0.5
+    mask[0] = True  # six points: the 5-8 bucket
+    mask[1] = False
+    mask[3] = [False, True, False, False, False, False]  # one point: the 1 bucket
+    mask[4] = [True, False, False, True, False, True]  # three: the 3-4 bucket
+    for extend in (False, True):
+        got = path_from_world_masked(pts, mask, paths, valid, extend_ends=extend)
+        p_idx, k_idx = np.nonzero(mask)
+        assert got.along_m.shape == got.cross_m.shape == got.segment.shape == (len(p_idx),)
+        for i, (p, k) in enumerate(zip(p_idx.tolist(), k_idx.tolist(), strict=True)):
+            ref = path_from_world(pts[p, k][None], paths[p], valid[p], extend_ends=extend)
+            assert got.segment[i] == ref.segment[0]
+            assert got.along_m[i] == pytest.approx(ref.along_m[0], abs=1e-9)
+            assert got.cross_m[i] == pytest.approx(ref.cross_m[0], abs=1e-9)
+    none = path_from_world_masked(pts, np.zeros((5, 6), dtype=bool), paths, valid)
+    assert none.along_m.shape == (0,) and none.segment.dtype == np.int64
+    with pytest.raises(ValueError, match=r"\(P, K\)"):
+        path_from_world_masked(pts, mask[:, :2], paths, valid)
