@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from goalnet_data.geometry.transforms import world_from_actor
-from goalnet_data.render import render_rows
+from goalnet_data.render import map_contexts, render_rows
 from goalnet_model.batch import Batch, batch_from_arrow
 from goalnet_model.loader import ShardStream
 from goalnet_model.metrics import MetricAccumulator, actor_metrics, rank_modes
@@ -115,12 +115,18 @@ def render_predictions(
                 pred = model.predict(batch.to(device)).detach_cpu()
             traj, probs, valid = top_modes(pred, max_modes)
             rows = table.to_pylist()
+            contexts = map_contexts(table)  # the lanes and drivable area under each row (None: the shard has none)
             for i, row in enumerate(rows):
                 if len(written) >= count:
                     return written
                 name = f"{row['scene_id']}_{row['sample_id']}_{row['actor_id']}.png".replace("/", "-")
                 path = out_dir / name
-                render_rows([row], path, predictions=[(traj[i, valid[i]], probs[i, valid[i]])])
+                render_rows(
+                    [row],
+                    path,
+                    predictions=[(traj[i, valid[i]], probs[i, valid[i]])],
+                    contexts=None if contexts is None else [contexts[i]],
+                )
                 written.append(path)
     finally:
         model.train(was_training)

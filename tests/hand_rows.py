@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -10,21 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-try:  # the real type once the map-context columns are merged; a field-for-field stand-in until then
-    from goalnet_data.map_context import MapContext  # type: ignore[import-not-found, unused-ignore]
-except ImportError:
-
-    @dataclasses.dataclass(frozen=True)
-    class MapContext:  # type: ignore[no-redef]
-        lane_xy: tuple[NDArray[np.float32], ...]
-        lane_ids: tuple[str, ...]
-        lane_type: NDArray[np.int8]
-        lane_is_intersection: NDArray[np.bool_]
-        lane_light: NDArray[np.int8]
-        control_xy: NDArray[np.float32]
-        control_kind: NDArray[np.int8]
-        polygon_xy: tuple[NDArray[np.float32], ...]
-        polygon_kind: NDArray[np.int8]
+from goalnet_data.map_context import MapContext
 
 
 def _path(points: NDArray[np.float64]) -> tuple[list[list[float]], list[bool]]:
