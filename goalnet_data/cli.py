@@ -15,7 +15,11 @@ from collections.abc import Sequence
 
 from goalnet_data import __version__
 
-SUBCOMMAND_MODULES: tuple[str, ...] = ("goalnet_data.pipeline.cli", "goalnet_data.sources.synthetic.cli")
+SUBCOMMAND_MODULES: tuple[str, ...] = (
+    "goalnet_data.pipeline.cli",
+    "goalnet_data.sources.synthetic.cli",
+    "goalnet_data.realism.cli",
+)
 """Modules providing ``register(subparsers)``; each adds one or more subcommands."""
 
 
