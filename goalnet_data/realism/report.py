@@ -118,7 +118,13 @@ def compare_datasets(
             x, y = a.features.values[f], b.features.values[f]
             dist[f] = {"w1": _finite(wasserstein1(x, y)), "ks": _finite(ks_statistic(x, y))}
         pairs.append({"a": a.label, "b": b.label, "distances": dist})
-    out: dict[str, Any] = {"features": list(FEATURES), "units": UNITS, "datasets": datasets, "pairs": pairs}
+    out: dict[str, Any] = {
+        "labels": [d.label for d in data],
+        "features": list(FEATURES),
+        "units": UNITS,
+        "datasets": datasets,
+        "pairs": pairs,
+    }
     if reference is not None:
         ref = by_label[reference].features.values
         if goals_range is None:
@@ -145,7 +151,7 @@ def _fmt(x: float | None, share: bool = False) -> str:
 
 def markdown(report: dict[str, Any]) -> str:
     """The report as Markdown: a summary table per feature, pairwise distances, calibration bands."""
-    labels = list(report["datasets"])
+    labels = list(report["labels"])
     lines = ["# Realism report", "", "Evaluation rows (App. B.1): not parked, full 6 s future, moved >= 1 m. "
              "Feature definitions: `goalnet_data/realism/features.py`. W1: Wasserstein-1 in the feature's unit; "
              "KS: two-sample Kolmogorov-Smirnov statistic.", "",
