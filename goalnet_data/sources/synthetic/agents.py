@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from goalnet_data.sources.synthetic import calibration as C
 from goalnet_data.sources.synthetic.network import RoadNetwork
 
 Array = NDArray[np.float64]
@@ -42,7 +43,9 @@ class VehicleClass:
 
 
 VEHICLE_CLASSES: tuple[VehicleClass, ...] = (
-    VehicleClass("vehicle.car", 0.80, (4.2, 5.0), (1.75, 2.0), (1.45, 1.85), (0.85, 1.12), (1.4, 2.2), 40.0),
+    VehicleClass(
+        "vehicle.car", 0.80, (4.2, 5.0), (1.75, 2.0), (1.45, 1.85), C.CAR_SPEED_FACTOR, C.CAR_ACCEL_MPS2, 40.0
+    ),
     VehicleClass("vehicle.truck", 0.07, (6.0, 9.5), (2.3, 2.6), (2.6, 3.6), (0.8, 1.0), (0.9, 1.3), 30.0),
     VehicleClass("vehicle.bus.rigid", 0.035, (10.5, 12.5), (2.5, 2.7), (3.0, 3.4), (0.8, 0.95), (0.8, 1.1), 25.0),
     VehicleClass("vehicle.construction", 0.01, (5.5, 8.0), (2.4, 2.8), (2.8, 3.4), (0.7, 0.85), (0.8, 1.0), 20.0),

@@ -15,6 +15,7 @@ from collections import deque
 
 import numpy as np
 
+from goalnet_data.sources.synthetic import calibration as C
 from goalnet_data.sources.synthetic.builder import NodeDef, RoadDef, build_network
 from goalnet_data.sources.synthetic.network import MAP_NAME_OF_STYLE, CityStyle, Control, RoadNetwork
 
@@ -61,8 +62,8 @@ def _add_stubs(
 def grid_layout(seed: int, blocks_x: int = 7, blocks_y: int = 5) -> tuple[list[NodeDef], list[RoadDef]]:
     """The node/road layout of a ``grid`` city."""
     rng = np.random.default_rng([seed, 1])
-    xs = np.concatenate([[0.0], np.cumsum(rng.uniform(105.0, 140.0, blocks_x - 1))])
-    ys = np.concatenate([[0.0], np.cumsum(rng.uniform(95.0, 130.0, blocks_y - 1))])
+    xs = np.concatenate([[0.0], np.cumsum(rng.uniform(*C.GRID_BLOCK_X_M, blocks_x - 1))])
+    ys = np.concatenate([[0.0], np.cumsum(rng.uniform(*C.GRID_BLOCK_Y_M, blocks_y - 1))])
     theta = float(rng.uniform(-0.35, 0.35))
     c, s = math.cos(theta), math.sin(theta)
     origin = (700.0, 600.0)
@@ -106,10 +107,13 @@ def grid_layout(seed: int, blocks_x: int = 7, blocks_y: int = 5) -> tuple[list[N
             if n_art >= 3:
                 control = Control.SIGNAL
             elif n_art == 2:
-                control = Control.SIGNAL if rng.random() < 0.45 else Control.MINOR_STOP
+                control = Control.SIGNAL if rng.random() < C.ARTERIAL_LOCAL_SIGNAL_SHARE else Control.MINOR_STOP
             else:
                 u = rng.random()
-                control = Control.ALL_STOP if u < 0.35 else (Control.MINOR_STOP if u < 0.75 else Control.YIELD)
+                control = (
+                    Control.ALL_STOP if u < C.ALL_STOP_SHARE
+                    else Control.MINOR_STOP if u < C.ALL_STOP_SHARE + C.MINOR_STOP_SHARE else Control.YIELD
+                )
         nodes.append(NodeDef(x, y, False, control))
     roads = []
     for e in edges:
@@ -147,7 +151,7 @@ def _on_arterial_axis(
 def organic_layout(seed: int, cols: int = 7, rows: int = 5) -> tuple[list[NodeDef], list[RoadDef]]:
     """The node/road layout of an ``organic`` city."""
     rng = np.random.default_rng([seed, 2])
-    spacing = 155.0
+    spacing = C.ORGANIC_SPACING_M
     origin = (220.0, 420.0)
     idx = {}
     pts: list[tuple[float, float]] = []
@@ -202,8 +206,8 @@ def organic_layout(seed: int, cols: int = 7, rows: int = 5) -> tuple[list[NodeDe
     roads: list[RoadDef] = []
     for a, b in edges:
         two = rng.random() < 0.3
-        bend_a = float(rng.uniform(-0.22, 0.22))
-        bend_b = float(rng.uniform(-0.22, 0.22))
+        bend_a = float(rng.uniform(-C.ORGANIC_BEND_RAD, C.ORGANIC_BEND_RAD))
+        bend_b = float(rng.uniform(-C.ORGANIC_BEND_RAD, C.ORGANIC_BEND_RAD))
         length = math.hypot(pts[b][0] - pts[a][0], pts[b][1] - pts[a][1])
         if two and rng.random() < 0.5 and length > 140:
             # a lane drop half way: two lanes a -> m, one lane m -> b

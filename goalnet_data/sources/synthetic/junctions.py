@@ -11,6 +11,7 @@ import numpy as np
 
 from goalnet_data.geometry.arcline import Pose, principal_value
 from goalnet_data.map.controls import StopLineType
+from goalnet_data.sources.synthetic import calibration as C
 from goalnet_data.sources.synthetic.arcline import Piece, connect
 from goalnet_data.sources.synthetic.layout import LANE_WIDTH_M, RING_RADIUS_M, Approach, LaneDraft, NodeDef
 from goalnet_data.sources.synthetic.network import (
@@ -122,8 +123,14 @@ class JunctionBuilder:
                 ap.arterial = abs(math.sin(ap.angle - aps[0].angle)) < 0.5
         if control == Control.SIGNAL:
             n_ph = max(phases.values()) + 1
-            green = float(self.rng.uniform(12.0, 22.0) if n_ph <= 2 else self.rng.uniform(9.0, 14.0))
-            self.cycles.append((float(self.rng.uniform(0.0, 60.0)), green, 3.0, 1.5, float(n_ph)))
+            green_s = C.GREEN_TWO_PHASE_S if n_ph <= 2 else C.GREEN_MULTI_PHASE_S
+            green = float(self.rng.uniform(*green_s))
+            cycle: tuple[float, ...] = (float(self.rng.uniform(0.0, 60.0)), green, C.YELLOW_S, C.ALL_RED_S, float(n_ph))
+            main = {phases[ap.road, ap.direction] for ap in aps if ap.arterial and (ap.road, ap.direction) in phases}
+            if len(main) == 1 and any(not ap.arterial for ap in aps):
+                # a main road crossing minor ones: its phase gets the longer green
+                cycle += (float(main.pop()), float(self.rng.uniform(*C.MAIN_GREEN_S)))
+            self.cycles.append(cycle)
         else:
             self.cycles.append(())
         for ap in aps:

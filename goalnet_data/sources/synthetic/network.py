@@ -253,8 +253,9 @@ class RoadNetwork:
         junctions, roads: junction and road records.
         stop_lines, lights: traffic controls; light phases are timed per junction by :attr:`light_cycles`.
         crossings, walkways, carparks: areas.
-        light_cycles: per junction ``(offset_s, green_s, yellow_s, all_red_s, num_phases)``; empty tuple when
-            the junction has no signals.
+        light_cycles: per junction ``(offset_s, green_s, yellow_s, all_red_s, num_phases[, main_phase,
+            main_green_s])``: the main road's phase, when there is one, is green longer; empty tuple when the
+            junction has no signals.
         sidewalks: walking paths (D, 2) along road edges, for pedestrians.
         parking_spots: (P, 3) ``[x, y, yaw]`` of parking places (roadside and car parks).
         parking_in_carpark: (P,) bool, the spot is in a car park.

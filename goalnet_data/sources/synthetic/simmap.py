@@ -16,14 +16,12 @@ from numpy.typing import NDArray
 
 from goalnet_data.geometry.polyline import arc_lengths, polyline_curvature
 from goalnet_data.map.controls import LightState, StopLineType
+from goalnet_data.sources.synthetic import calibration as C
 from goalnet_data.sources.synthetic.network import RoadNetwork, Turn
 
 Array = NDArray[np.float64]
 
 CONFLICT_DISTANCE_M = 2.2
-LATERAL_ACCEL_MPS2 = 2.2
-ARTERIAL_SPEED_MPS = 14.0
-LOCAL_SPEED_MPS = 10.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,6 +37,8 @@ class SimMap:
         successors: per lane successor indices.
         is_item: (N,) bool, a junction item.
         conflicts: per lane the indices of conflicting items.
+        conflict_exit_m: ``(a, b)`` -> arc length on item ``a`` past which a vehicle on ``a`` no longer conflicts
+            with item ``b`` (the end of their shared zone), for every conflicting pair.
         control: per lane the stop-line type governing entry (None: uncontrolled).
         light: (N,) int, index of the governing light, -1 for none.
         parallel: per lane, indices of same-direction lanes of the same road (left and right neighbours).
@@ -54,6 +54,7 @@ class SimMap:
     successors: tuple[tuple[int, ...], ...]
     is_item: NDArray[np.bool_]
     conflicts: tuple[frozenset[int], ...]
+    conflict_exit_m: dict[tuple[int, int], float]
     control: tuple[StopLineType | None, ...]
     light: NDArray[np.int64]
     parallel: tuple[tuple[int, ...], ...]
@@ -61,19 +62,28 @@ class SimMap:
     is_straight: NDArray[np.bool_]
 
     def light_state(self, light: int, t_s: float) -> LightState:
-        """State of light ``light`` at absolute time ``t_s`` (seconds) from its junction's cycle."""
+        """State of light ``light`` at absolute time ``t_s`` (seconds) from its junction's cycle.
+
+        The cycle runs the phases in order, each green, yellow, then all-red; phase ``main_phase`` (the main
+        road's, when the cycle names one) is green for ``main_green_s`` instead of ``green_s``.
+        """
         rec = self.network.lights[light]
-        offset, green, yellow, all_red, n_phase = self.network.light_cycles[rec.junction]
-        slot = green + yellow + all_red
-        u = (t_s + offset) % (slot * n_phase)
-        k = int(u // slot)
-        r = u - k * slot
-        if k != rec.phase:
-            return LightState.RED
-        if r < green:
-            return LightState.GREEN
-        if r < green + yellow:
-            return LightState.YELLOW
+        cycle = self.network.light_cycles[rec.junction]
+        offset, green, yellow, all_red, n_phase = cycle[:5]
+        main, main_green = (int(cycle[5]), cycle[6]) if len(cycle) >= 7 else (-1, green)
+        greens = [main_green if k == main else green for k in range(int(n_phase))]
+        u = (t_s + offset) % (sum(greens) + n_phase * (yellow + all_red))
+        for k, g in enumerate(greens):
+            slot = g + yellow + all_red
+            if u < slot or k == len(greens) - 1:
+                if k != rec.phase:
+                    return LightState.RED
+                if u < g:
+                    return LightState.GREEN
+                if u < g + yellow:
+                    return LightState.YELLOW
+                return LightState.RED
+            u -= slot
         return LightState.RED
 
     def light_states(self, light: int, times_s: Array) -> NDArray[np.int8]:
@@ -90,15 +100,16 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
     speeds = []
     for lane, c in zip(net.lanes, centerlines, strict=True):
         if lane.road >= 0:
-            limit = ARTERIAL_SPEED_MPS if net.roads[lane.road].arterial else LOCAL_SPEED_MPS
+            limit = C.ARTERIAL_SPEED_MPS if net.roads[lane.road].arterial else C.LOCAL_SPEED_MPS
         else:
-            limit = ARTERIAL_SPEED_MPS
+            limit = C.ARTERIAL_SPEED_MPS
         kappa = np.abs(polyline_curvature(c)) if len(c) >= 3 else np.zeros(len(c))
-        v = np.minimum(limit, np.sqrt(LATERAL_ACCEL_MPS2 / np.maximum(kappa, 1e-6)))
+        v = np.minimum(limit, np.sqrt(C.LATERAL_ACCEL_MPS2 / np.maximum(kappa, 1e-6)))
         speeds.append(v)
     successors = tuple(tuple(index[s] for s in lane.successors) for lane in net.lanes)
     is_item = np.array([lane.is_connector for lane in net.lanes], dtype=bool)
     conflicts: list[set[int]] = [set() for _ in net.lanes]
+    exits: dict[tuple[int, int], float] = {}
     by_junction: dict[int, list[int]] = {}
     for i, lane in enumerate(net.lanes):
         if is_item[i]:
@@ -118,6 +129,9 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
                 if d.min() < CONFLICT_DISTANCE_M:
                     conflicts[a].add(b)
                     conflicts[b].add(a)
+                    close = d < CONFLICT_DISTANCE_M
+                    exits[a, b] = float(cums[a][int(np.flatnonzero(close.any(axis=1))[-1])])
+                    exits[b, a] = float(cums[b][int(np.flatnonzero(close.any(axis=0))[-1])])
     control = tuple(lane.stop_control for lane in net.lanes)
     light = np.array([lane.light for lane in net.lanes], dtype=np.int64)
     # parallel lanes: same road, same heading at the start, not connectors
@@ -160,6 +174,7 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
         successors=successors,
         is_item=is_item,
         conflicts=tuple(frozenset(c) for c in conflicts),
+        conflict_exit_m=exits,
         control=control,
         light=light,
         parallel=tuple(parallel),
@@ -171,4 +186,4 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
 def turn_weight(net: RoadNetwork, lane: int) -> float:
     """Route-choice weight of entering ``lane``: straight on is preferred."""
     t = net.lanes[lane].turn
-    return {Turn.STRAIGHT: 3.0, Turn.LEFT: 1.0, Turn.RIGHT: 1.2, Turn.RING: 1.0}.get(t, 1.0)
+    return {Turn.STRAIGHT: C.STRAIGHT_WEIGHT, Turn.LEFT: 1.0, Turn.RIGHT: 1.2, Turn.RING: 1.0}.get(t, 1.0)

@@ -12,7 +12,7 @@ speed ``v``. At every step (``dt``):
   refuses, a stop sign refuses until the vehicle has stood at the line for a second, and any conflicting
   item reserved by someone else refuses (yielding). A refused item is a stopped obstacle at its entry;
   a reservation is released once the vehicle has left the item. Vehicles refused for longer than
-  :data:`DEADLOCK_S` by conflicts alone are let through;
+  :data:`calibration.DEADLOCK_S` by conflicts alone are let through;
 - IDM gives the acceleration from the free-road term and the closest obstacle (leader, refused item,
   or the route end of a vehicle that parks there).
 """
@@ -25,14 +25,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.map.controls import LightState, StopLineType
+from goalnet_data.sources.synthetic import calibration as C
+from goalnet_data.sources.synthetic.network import Turn
 from goalnet_data.sources.synthetic.routes import ROUTE_STEP_M, Route
 from goalnet_data.sources.synthetic.simmap import SimMap
 
 Array = NDArray[np.float64]
 
-DEADLOCK_S = 8.0
 LOOKAHEAD_POINTS = 110
-COMFORT_DECEL_MPS2 = 2.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +75,22 @@ class TrafficResult:
     s_m: Array
     v_mps: Array
     active: NDArray[np.bool_]
+
+
+def priority_ranks(sm: SimMap) -> NDArray[np.int8]:
+    """(K,) right of way of each lane as a junction item: a reservation of a lower rank gives way to a higher one.
+
+    0: entered from a stop sign or yield line; 1: a left turn under a signal (it yields to oncoming traffic
+    of its phase); 2: everything else (uncontrolled main-road movements, ring lanes, straight or right under a
+    signal). Equal ranks are served in reservation order.
+    """
+    out = np.full(len(sm.length_m), 2, dtype=np.int8)
+    for k, lane in enumerate(sm.network.lanes):
+        if sm.control[k] in (StopLineType.STOP_SIGN, StopLineType.YIELD):
+            out[k] = 0
+        elif sm.light[k] >= 0 and lane.turn == Turn.LEFT:
+            out[k] = 1
+    return out
 
 
 def _pad(rows: list[Array], fill: float) -> Array:
@@ -164,6 +180,16 @@ def simulate(
     cptr = np.zeros(n_agents, dtype=np.int64)
     look = np.arange(LOOKAHEAD_POINTS)
     sqrt_ab = 2.0 * np.sqrt(drivers.accel_mps2 * drivers.decel_mps2)
+    rank = priority_ranks(sm)
+
+    def cleared(j: int, item: int, other: int) -> bool:
+        """Vehicle j's rear has left the zone of ``item`` it shares with ``other``."""
+        return bool(s[j] - half[j] > float(entry[j, item]) + sm.conflict_exit_m[item, other] + C.CLEAR_MARGIN_M)
+
+    def committed(j: int, item: int) -> bool:
+        """Vehicle j is on ``item`` or too close to stop before it."""
+        to_go = float(entry[j, item]) - (s[j] + half[j])
+        return bool(to_go < v[j] * v[j] / (2 * C.COMMIT_DECEL_MPS2) + 1.0)
     for step in range(1, n_steps + 1):
         t_abs = t0_abs_s + times[step - 1]
         idx = np.clip((s / ROUTE_STEP_M).astype(np.int64), 0, n_pts - 1)
@@ -210,7 +236,7 @@ def simulate(
                 # already reserved: try to reserve the next item too when it follows directly
                 continue
             d = e - (s[i] + half[i])
-            request = max(v[i] * v[i] / 6.0 + 5.0, 10.0)
+            request = max(v[i] * v[i] / C.REQUEST_DECEL_X2_MPS2 + C.REQUEST_MIN_M, C.REQUEST_FLOOR_M)
             if d > request:
                 continue
             if lead_gap[i] < d:
@@ -228,13 +254,22 @@ def simulate(
                 if state == LightState.RED or (state == LightState.YELLOW and d > v[i] * v[i] / 7.0 + 1.0):
                     closed = True
             elif ctrl == StopLineType.STOP_SIGN:
-                if d < 4.0 and v[i] < 0.4:
+                if d < 4.0 and v[i] < C.STOP_SIGN_SPEED_MPS:
                     stop_timer[i] += dt_s
-                if stop_timer[i] < 1.0:
+                if stop_timer[i] < C.STOP_SIGN_DWELL_S:
                     closed = True
+            yielding: list[tuple[int, int]] = []
             if not closed:
-                blocked = any(holders.get(c) and (holders[c] - {i}) for c in sm.conflicts[lane])
-                if blocked and wait_timer[i] < DEADLOCK_S:
+                blocked = False
+                for c in sm.conflicts[lane]:
+                    for j in holders.get(c, ()):
+                        if j == i or cleared(j, c, lane):
+                            continue
+                        if rank[c] >= rank[lane] or committed(j, c):
+                            blocked = True
+                        else:
+                            yielding.append((j, c))
+                if blocked and wait_timer[i] < C.DEADLOCK_S:
                     closed = True
                     if v[i] < 0.5:
                         wait_timer[i] += dt_s
@@ -243,6 +278,9 @@ def simulate(
             else:
                 holders.setdefault(lane, set()).add(i)
                 held[i].add(lane)
+                for j, c in yielding:  # lower-priority reservations not yet used give way
+                    holders[c].discard(j)
+                    held[j].discard(c)
         # ---- ped crossings
         if crossing_gates is not None and crossing_busy is not None:
             for i in with_crossings:
@@ -263,7 +301,7 @@ def simulate(
         ahead = np.clip(idx[:, None] + look[None, :], 0, n_pts - 1)
         lim = speed_r[rows[:, None], ahead] * drivers.speed_factor[:, None]
         dist = np.maximum(look[None, :] * ROUTE_STEP_M - half[:, None], 0.0)
-        v0 = np.min(np.sqrt(lim * lim + 2 * COMFORT_DECEL_MPS2 * dist), axis=1)
+        v0 = np.min(np.sqrt(lim * lim + 2 * C.CURVE_DECEL_MPS2 * dist), axis=1)
         v0 = np.maximum(np.minimum(v0, drivers.max_speed_mps), 0.5)
         obs_gap = np.minimum(np.minimum(lead_gap, gate_gap), end_gap)
         obs_v = np.where(lead_gap <= np.minimum(gate_gap, end_gap), lead_v, 0.0)

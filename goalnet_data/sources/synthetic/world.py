@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from goalnet_data.map.controls import LightState, StopLine, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene import AgentTracks, Scene, category_from_nuscenes
+from goalnet_data.sources.synthetic import calibration as C
 from goalnet_data.sources.synthetic.agents import (
     SampledVehicles,
     StaticAgents,
@@ -62,8 +63,8 @@ class WorldConfig:
         annotation_radius_m: agents farther than this from the ego are not annotated (range of (min, max)).
         traffic_density: scales the number of vehicles.
         noncompliant_share: probability that a moving vehicle's route leaves the lane graph (shoulder, U-turn,
-            car park); the manoeuvre shows in about a third of the annotated tracks, so 5-10 % of the tracks are
-            not map-compliant.
+            car park); the manoeuvre shows in most annotated tracks, so about 8 % of the moving vehicles' tracks
+            are not map-compliant.
         pedestrians: range of pedestrians per scene walking or standing on sidewalks.
         crossers: range of pedestrians per scene crossing the road on ped crossings (vehicles yield to them).
         parking_occupancy: share of parking spots taken.
@@ -79,12 +80,12 @@ class WorldConfig:
     keyframes: int = 40
     keyframe_interval_s: float = 0.5
     warmup_s: float = 8.0
-    spawn_radius_m: float = 110.0
-    annotation_radius_m: tuple[float, float] = (45.0, 65.0)
+    spawn_radius_m: float = 220.0
+    annotation_radius_m: tuple[float, float] = (80.0, 110.0)
     traffic_density: float = 1.0
-    noncompliant_share: float = 0.2
+    noncompliant_share: float = 0.09
     pedestrians: tuple[int, int] = (6, 28)
-    crossers: tuple[int, int] = (2, 8)
+    crossers: tuple[int, int] = (0, 1)
     parking_occupancy: float = 0.65
     position_noise_m: float = 0.04
     yaw_noise_rad: float = 0.012
@@ -261,7 +262,7 @@ class _SceneMaker:
         rng = np.random.default_rng([cfg.seed, 7, index])
         n_t = cfg.keyframes
         duration = cfg.warmup_s + (n_t - 1) * cfg.keyframe_interval_s + 0.5
-        ego_route = self._ego_route(rng, 14.0 * duration + 40.0)
+        ego_route = self._ego_route(rng, C.ARTERIAL_SPEED_MPS * 1.3 * duration + 40.0)
         probe = ego_route.xy[:: int(10 / ROUTE_STEP_M)][: int(260 / 10)]
         d2 = np.min(
             (self.pts[:, None, 0] - probe[None, :, 0]) ** 2 + (self.pts[:, None, 1] - probe[None, :, 1]) ** 2, axis=1
@@ -279,12 +280,12 @@ class _SceneMaker:
             while s < hi:
                 if not (lane == ego_lane and abs(s - ego_s) < 14.0):
                     starts.append((int(lane), s))
-                s += 14.0 + float(rng.exponential(42.0 / density))
+                s += C.SPAWN_GAP_M + float(rng.exponential(C.SPAWN_MEAN_EXTRA_M / density))
         n = 1 + len(starts)
         veh = sample_vehicles(rng, n, ego=True, ego_size_m=EGO_SIZE_M)
         routes = [ego_route]
         for k, (lane, s) in enumerate(starts, start=1):
-            need = min(float(veh.max_speed_mps[k]), 15.0) * duration + 20.0
+            need = min(float(veh.max_speed_mps[k]), C.ARTERIAL_SPEED_MPS * 1.3) * duration + 20.0
             r = build_route(sm, rng, lane, s, need)
             if veh.category[k] not in ("vehicle.bicycle",) and rng.random() < cfg.noncompliant_share:
                 at = float(rng.uniform(30.0, 110.0))
@@ -295,14 +296,14 @@ class _SceneMaker:
             length_m=veh.length_m,
             speed_factor=veh.speed_factor,
             accel_mps2=veh.accel_mps2,
-            decel_mps2=rng.uniform(2.0, 3.2, n),
-            headway_s=rng.uniform(0.9, 1.8, n),
-            min_gap_m=rng.uniform(1.5, 3.0, n),
+            decel_mps2=rng.uniform(*C.DECEL_MPS2, n),
+            headway_s=rng.uniform(*C.HEADWAY_S, n),
+            min_gap_m=rng.uniform(*C.MIN_GAP_M, n),
             max_speed_mps=veh.max_speed_mps,
             keeps_right=veh.category == "vehicle.bicycle",
         )
         t_abs0 = index * 41.3 + cfg.seed * 7.1
-        start_v = np.array([min(float(r.speed_mps[0]), 10.0) for r in routes]) * rng.uniform(0.3, 0.9, n)
+        start_v = np.array([min(float(r.speed_mps[0]), 10.0) for r in routes]) * rng.uniform(*C.START_SPEED_SHARE, n)
         focus = ego_route.xy[min(int(100.0 / ROUTE_STEP_M), len(ego_route.xy) - 1)]
         crossers = crossing_pedestrians(
             rng, net, focus, 90.0, int(rng.integers(cfg.crossers[0], cfg.crossers[1] + 1)), duration,

@@ -1,0 +1,102 @@
+"""The traffic calibration: every behavioural constant of the simulator in one place, with its target.
+
+The defaults make the default synthetic worlds move like the real nuScenes-mini copy
+(``../shared/realdata/nuscenes-mini``, 10 real scenes of Boston Seaport and Singapore, built with
+``goalnet-data build --source nuscenes``), measured on the evaluation rows of App. B.1 (not parked, full 6 s
+future, moved >= 1 m) with ``goalnet-data compare`` (:mod:`goalnet_data.realism`). The real targets and the
+bands the default worlds must stay inside (issue #15; checked by ``tests/sources/synthetic/test_synth_realism.py``
+and reported in ``results/realism/``):
+
+| statistic (eval rows) | real nuScenes-mini (1,139 rows) | band |
+|---|---:|---|
+| speed median / p90 | 5.86 / 13.38 m/s | +-20 % |
+| share below 0.5 m/s | 17.8 % | +-5 points |
+| 6 s displacement median / p90 | 39.4 / 85.8 m | +-20 % |
+| turning share (App. D.1: end heading > 10 deg) | 29.5 % | +-5 points |
+| goals per actor (mean) | 2.38 (per-scene means 1.59 .. 4.37 over the 8 scenes with >= 50 rows) | inside 1.59 .. 4.37 |
+
+What each group of constants controls and why it has its value:
+
+- free-flow speeds by road class: urban arterials at 50-56 km/h, local streets at 40 km/h (nuScenes' Boston
+  Seaport and one-north limits are 25-35 mph / 50 km/h; the real p90 of 13.4 m/s needs arterials above 14 m/s),
+  curves at :data:`LATERAL_ACCEL_MPS2` (drivers accept ~3 m/s^2 in urban turns);
+- demand: the gap between vehicles placed on a lane (:data:`SPAWN_GAP_M` + an exponential of mean
+  :data:`SPAWN_MEAN_EXTRA_M`), well below saturation so that most vehicles drive at their desired speed;
+  vehicles start near their desired speed (:data:`START_SPEED_SHARE`) instead of from a crawl;
+- signal timing: green per phase (:data:`GREEN_TWO_PHASE_S`, :data:`GREEN_MULTI_PHASE_S`), yellow, all-red;
+- IDM: time headway, comfortable deceleration, jam distance ranges (drivers in nuScenes keep 1-2 s headways);
+- stop signs: a vehicle comes to a full stop (below :data:`STOP_SIGN_SPEED_MPS` close to the line) for
+  :data:`STOP_SIGN_DWELL_S`, then goes when the junction is free; fewer all-way stops than before (most
+  minor junctions give the main road priority);
+- route choice: the weight of going straight on at a junction (the turning share).
+"""
+
+from __future__ import annotations
+
+LATERAL_ACCEL_MPS2 = 3.3
+"""Lateral acceleration drivers accept in curves and turns: the curve speed is sqrt(a / curvature)."""
+ARTERIAL_SPEED_MPS = 17.0
+"""Free-flow speed on arterials (56 km/h) and on connectors/ring lanes before the curve limit."""
+LOCAL_SPEED_MPS = 13.5
+"""Free-flow speed on local streets (41 km/h)."""
+CURVE_DECEL_MPS2 = 2.8
+"""Deceleration drivers plan with when they slow down for a curve ahead (how early they brake)."""
+CAR_SPEED_FACTOR = (0.85, 1.12)
+"""Car drivers' speed preference, a factor on the allowed speed (uniform range)."""
+CAR_ACCEL_MPS2 = (1.8, 2.8)
+"""IDM maximum acceleration a of cars (the other vehicle classes keep theirs, in ``agents.VEHICLE_CLASSES``)."""
+
+SPAWN_GAP_M = 25.0
+"""Smallest gap between two vehicles placed on a lane."""
+SPAWN_MEAN_EXTRA_M = 110.0
+"""Mean of the exponential extra gap (divided by the scene's traffic density)."""
+START_SPEED_SHARE = (0.7, 1.0)
+"""Initial speed as a share of the route's allowed speed at the start (uniform range)."""
+
+GREEN_TWO_PHASE_S = (9.0, 15.0)
+"""Green time per phase at two-phase signals."""
+GREEN_MULTI_PHASE_S = (12.0, 18.0)
+"""Green time per phase at signals with three or more phases (5/6-way junctions)."""
+MAIN_GREEN_S = (25.0, 40.0)
+"""Green time of the main road's phase where a main road crosses minor ones."""
+YELLOW_S = 3.0
+ALL_RED_S = 1.5
+
+HEADWAY_S = (0.9, 1.6)
+"""IDM time headway T."""
+DECEL_MPS2 = (2.0, 3.2)
+"""IDM comfortable deceleration b."""
+MIN_GAP_M = (1.5, 3.0)
+"""IDM jam distance s0."""
+
+STOP_SIGN_SPEED_MPS = 0.4
+"""A vehicle this slow within 4 m of a stop line has stopped there (a full stop)."""
+STOP_SIGN_DWELL_S = 0.5
+"""... for this long before it may go."""
+GRID_BLOCK_X_M = (180.0, 250.0)
+"""Grid block lengths along x (uniform): junction spacing, so how often traffic meets a control."""
+GRID_BLOCK_Y_M = (150.0, 220.0)
+ORGANIC_SPACING_M = 215.0
+"""Organic lattice spacing between junctions."""
+ORGANIC_BEND_RAD = 0.09
+"""Organic roads leave and reach their junctions up to this far off the straight chord (curvy roads)."""
+ARTERIAL_LOCAL_SIGNAL_SHARE = 0.15
+"""Share of grid arterial x local junctions with signals (the others: the local street stops)."""
+ALL_STOP_SHARE = 0.1
+"""Share of grid local-street junctions with all-way stops (then minor-road stops, then yield)."""
+MINOR_STOP_SHARE = 0.45
+
+STRAIGHT_WEIGHT = 1.6
+"""Route-choice weight of going straight on at a junction (left 1.0, right 1.2, ring 1.0)."""
+
+REQUEST_DECEL_X2_MPS2 = 8.0
+"""A vehicle asks for a junction item within v^2 / this + :data:`REQUEST_MIN_M` of it (twice the braking used)."""
+REQUEST_MIN_M = 4.0
+REQUEST_FLOOR_M = 8.0
+"""... and never farther out than needed: at least this distance."""
+DEADLOCK_S = 1.5
+"""Vehicles refused for longer than this by conflicts alone are let through (patience at yields)."""
+COMMIT_DECEL_MPS2 = 4.0
+"""A vehicle that cannot stop before a junction item at this deceleration keeps its reservation (right of way)."""
+CLEAR_MARGIN_M = 1.0
+"""A vehicle stops blocking a conflicting item once its rear is this far past their shared zone."""
