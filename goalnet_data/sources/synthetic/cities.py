@@ -152,7 +152,7 @@ def organic_layout(seed: int, cols: int = 7, rows: int = 5) -> tuple[list[NodeDe
     """The node/road layout of an ``organic`` city."""
     rng = np.random.default_rng([seed, 2])
     spacing = C.ORGANIC_SPACING_M
-    origin = (220.0, 420.0)
+    origin = (150.0, 420.0)  # the lattice, its stubs and curves stay inside the devkit canvas (1585.6 m wide)
     idx = {}
     pts: list[tuple[float, float]] = []
     for j in range(rows):

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from goalnet_data.map.controls import LightState, StopLineType
+from goalnet_data.sources.synthetic import calibration
 from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import CityStyle
 from goalnet_data.sources.synthetic.routes import build_route, crossing_gates
@@ -39,7 +40,8 @@ def _crossings(sm: SimMap, routes: list, drivers: Drivers, res: TrafficResult):
 def test_vehicles_move_and_stop(run) -> None:
     _, _, _, res = run
     v = res.v_mps[:, 20:][res.active[:, 20:]]
-    assert np.median(v) > 1.0 and v.max() < 16.0
+    # speed factor 1: nobody exceeds the highest free-flow speed (arterials)
+    assert np.median(v) > 1.0 and v.max() < calibration.ARTERIAL_SPEED_MPS + 0.1
     assert (v < 0.3).mean() > 0.05  # queues at stop lines and lights
     assert np.all(np.diff(res.s_m, axis=1) >= -1e-9)
 
