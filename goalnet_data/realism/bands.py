@@ -8,7 +8,7 @@ Each band compares one statistic of a candidate against the same statistic of th
 | share below 0.5 m/s | +-5 points |
 | 6 s displacement median, p90 | +-20 % |
 | turning share (App. D.1) | +-5 points |
-| goals per actor (mean) | inside [low, high] of the real corpora (``goals_range``) |
+| goals per actor (mean) | inside [min, max] of the real reference's per-scene means (scenes with >= 50 rows) |
 
 A ``slack`` factor widens every band (small worlds are noisy: the test of a small default world uses it).
 """
@@ -81,9 +81,23 @@ def statistic(samples: Array, stat: str) -> float:
     raise ValueError(f"unknown statistic {stat!r}: median, p90 or mean")
 
 
+def reference_statistics(reference: dict[str, Array]) -> dict[str, float]:
+    """Band name -> the reference's statistic, from its feature samples."""
+    return {b.name: statistic(reference[b.feature], b.stat) for b in BANDS}
+
+
+def scene_goal_range(num_goals: Array, scene_ids: NDArray[np.str_], min_rows: int = 50) -> tuple[float, float]:
+    """(min, max) over scenes with at least ``min_rows`` rows of the mean goals per actor: the real range."""
+    big = [s for s in np.unique(scene_ids) if (scene_ids == s).sum() >= min_rows]
+    means = [float(num_goals[scene_ids == s].mean()) for s in big]
+    if not means:
+        raise ValueError(f"no scene has {min_rows} or more rows")
+    return min(means), max(means)
+
+
 def check(
     candidate: dict[str, Array],
-    reference: dict[str, Array],
+    reference: dict[str, float],
     goals_range: tuple[float, float],
     slack: float = 1.0,
 ) -> list[BandResult]:
@@ -91,15 +105,15 @@ def check(
 
     Args:
         candidate: feature -> samples of the dataset under test.
-        reference: feature -> samples of the real reference.
-        goals_range: (low, high) of the mean goals per actor over the real corpora.
+        reference: band name -> the real reference's statistic (:func:`reference_statistics`).
+        goals_range: (low, high) of the mean goals per actor over the real scenes (:func:`scene_goal_range`).
         slack: widens every tolerance (and the goals range about its centre) by this factor (>= 1).
     """
     if slack < 1.0:
         raise ValueError(f"slack must be >= 1, got {slack}")
     out = []
     for b in BANDS:
-        ref = statistic(reference[b.feature], b.stat)
+        ref = reference[b.name]
         tol = (abs(ref) * b.relative if b.relative is not None else 0.0) + (b.absolute or 0.0)
         out.append(BandResult(b.name, statistic(candidate[b.feature], b.stat), ref - slack * tol, ref + slack * tol))
     lo, hi = goals_range

@@ -16,7 +16,7 @@ def register(sub: Any) -> None:
     p.add_argument("--out", required=True, help="report directory (report.md, report.json, cdf_*.png)")
     p.add_argument("--reference", default=None, metavar="LABEL", help="check the calibration bands against it")
     p.add_argument("--goals-range", nargs=2, type=float, default=None, metavar=("LOW", "HIGH"),
-                   help="allowed mean goals per actor (default: the reference's mean +-20%%)")
+                   help="allowed mean goals per actor (default: range of the reference's per-scene means)")
     p.set_defaults(func=_compare)
 
 

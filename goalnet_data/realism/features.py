@@ -111,11 +111,13 @@ class FeatureSamples:
         eval_rows: number of evaluation rows.
         rows: number of rows read.
         values: feature name -> (n,) float64 samples (n differs per feature: see the module docstring).
+        eval_scene_ids: (eval_rows,) scene of each evaluation row (the order of the per-row features).
     """
 
     eval_rows: int
     rows: int
     values: dict[str, Array]
+    eval_scene_ids: NDArray[np.str_]
 
 
 def _col(table: pa.Table | pa.RecordBatch, name: str) -> NDArray[np.generic]:
@@ -285,6 +287,7 @@ def _batch_features(b: pa.RecordBatch | pa.Table) -> dict[str, Array]:
         "lane_change": lane_change(n_goals, fac.astype(np.float64), a_off).astype(np.float64),
         "num_goals": n_goals.astype(np.float64),
         "follows_goal": follows.astype(np.float64),
+        "_eval_scene": _col(e, "scene_id").astype(str),
     }
     out.update(series)
     return out
@@ -304,7 +307,8 @@ def table_features(tables: list[pa.Table | pa.RecordBatch]) -> FeatureSamples:
         cat("_ts", np.int64).astype(np.int64), cat("_stopped").astype(bool),
     )
     ordered = {f: values[f] for f in FEATURES}
-    return FeatureSamples(eval_rows=len(values["speed_mps"]), rows=rows, values=ordered)
+    scenes = cat("_eval_scene", np.str_).astype(np.str_)
+    return FeatureSamples(eval_rows=len(values["speed_mps"]), rows=rows, values=ordered, eval_scene_ids=scenes)
 
 
 def dataset_features(dataset: ShardDataset) -> FeatureSamples:

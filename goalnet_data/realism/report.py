@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from goalnet_data.realism.bands import check
+from goalnet_data.realism.bands import check, reference_statistics, scene_goal_range
 from goalnet_data.realism.distances import ks_statistic, wasserstein1
 from goalnet_data.realism.features import BINARY_FEATURES, FEATURES, FeatureSamples, dataset_features
 from goalnet_data.realism.plot import cdf_png
@@ -97,7 +97,8 @@ def compare_datasets(
     Args:
         data: the datasets' features.
         reference: label of the real reference for the calibration bands (None: no band check).
-        goals_range: (low, high) mean goals per actor of the real corpora; default: the reference's mean +-20 %.
+        goals_range: (low, high) mean goals per actor; default: the range of the reference's per-scene means
+            (scenes with >= 50 evaluation rows; the reference's overall mean when no scene has that many).
     """
     by_label = {d.label: d for d in data}
     if reference is not None and reference not in by_label:
@@ -126,20 +127,29 @@ def compare_datasets(
         "pairs": pairs,
     }
     if reference is not None:
-        ref = by_label[reference].features.values
+        ref_f = by_label[reference].features
         if goals_range is None:
-            m = float(np.mean(ref["num_goals"])) if len(ref["num_goals"]) else float("nan")
-            goals_range = (0.8 * m, 1.2 * m)
+            try:
+                goals_range = scene_goal_range(ref_f.values["num_goals"], ref_f.eval_scene_ids)
+            except ValueError:
+                m = float(np.mean(ref_f.values["num_goals"])) if ref_f.eval_rows else float("nan")
+                goals_range = (m, m)
+        ref_stats = reference_statistics(ref_f.values)
         bands = {}
         for d in data:
             if d.label == reference:
                 continue
-            res = check(d.features.values, ref, goals_range)
+            res = check(d.features.values, ref_stats, goals_range)
             bands[d.label] = [
                 {"band": r.name, "value": _finite(r.value), "low": _finite(r.low), "high": _finite(r.high), "ok": r.ok}
                 for r in res
             ]
-        out["calibration"] = {"reference": reference, "goals_range": list(goals_range), "bands": bands}
+        out["calibration"] = {
+            "reference": reference,
+            "reference_statistics": {k: _finite(v) for k, v in ref_stats.items()},
+            "goals_range": list(goals_range),
+            "bands": bands,
+        }
     return out
 
 

@@ -33,6 +33,18 @@ What each group of constants controls and why it has its value:
 
 from __future__ import annotations
 
+REAL_TARGETS: dict[str, float] = {
+    "speed median": 5.858,
+    "speed p90": 13.380,
+    "share below 0.5 m/s": 0.1782,
+    "6 s displacement median": 39.37,
+    "6 s displacement p90": 85.79,
+    "turning share": 0.2950,
+}
+"""The real nuScenes-mini statistics of the table above, keyed like :data:`goalnet_data.realism.bands.BANDS`."""
+REAL_GOALS_RANGE = (1.591, 4.373)
+"""Min and max per-scene mean goals per actor of real nuScenes-mini (scenes with >= 50 evaluation rows)."""
+
 LATERAL_ACCEL_MPS2 = 3.3
 """Lateral acceleration drivers accept in curves and turns: the curve speed is sqrt(a / curvature)."""
 ARTERIAL_SPEED_MPS = 17.0
