@@ -88,8 +88,10 @@ STOP_SIGN_DWELL_S = 0.5
 GRID_BLOCK_X_M = (180.0, 250.0)
 """Grid block lengths along x (uniform): junction spacing, so how often traffic meets a control."""
 GRID_BLOCK_Y_M = (150.0, 220.0)
-ORGANIC_SPACING_M = 190.0
+ORGANIC_SPACING_M = 215.0
 """Organic lattice spacing between junctions."""
+ORGANIC_LATTICE = (6, 6)
+"""Organic lattice nodes (columns, rows); with the spacing it must fit the devkit's one-north canvas (1585.6 m wide)."""
 ORGANIC_BEND_RAD = 0.09
 """Organic roads leave and reach their junctions up to this far off the straight chord (curvy roads)."""
 ARTERIAL_LOCAL_SIGNAL_SHARE = 0.15

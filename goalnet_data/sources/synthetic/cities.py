@@ -148,8 +148,10 @@ def _on_arterial_axis(
     return False
 
 
-def organic_layout(seed: int, cols: int = 7, rows: int = 5) -> tuple[list[NodeDef], list[RoadDef]]:
-    """The node/road layout of an ``organic`` city."""
+def organic_layout(seed: int, cols: int | None = None, rows: int | None = None) -> tuple[list[NodeDef], list[RoadDef]]:
+    """The node/road layout of an ``organic`` city (``cols`` x ``rows`` lattice nodes, default from the calibration)."""
+    cols = C.ORGANIC_LATTICE[0] if cols is None else cols
+    rows = C.ORGANIC_LATTICE[1] if rows is None else rows
     rng = np.random.default_rng([seed, 2])
     spacing = C.ORGANIC_SPACING_M
     origin = (150.0, 420.0)  # the lattice, its stubs and curves stay inside the devkit canvas (1585.6 m wide)
