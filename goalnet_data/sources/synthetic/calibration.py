@@ -15,20 +15,32 @@ and reported in ``results/realism/``):
 | turning share (App. D.1: end heading > 10 deg) | 29.5 % | +-5 points |
 | goals per actor (mean) | 2.38 (per-scene means 1.59 .. 4.37 over the 8 scenes with >= 50 rows) | inside 1.59 .. 4.37 |
 
+The measured grid city (24 scenes, seed 0): speed 6.68 / 13.95 m/s, 18.2 % below 0.5 m/s, displacement 41.9 /
+80.8 m, turning 29.1 %, 1.96 goals per actor: inside every band (main at 8cef9c2: 1.18 / 6.66 m/s, 42 %, 8.0 /
+36.5 m, 21.9 %). The organic city is inside the speed and stop bands but turns more (it is the rich City 2).
+
 What each group of constants controls and why it has its value:
 
-- free-flow speeds by road class: urban arterials at 50-56 km/h, local streets at 40 km/h (nuScenes' Boston
-  Seaport and one-north limits are 25-35 mph / 50 km/h; the real p90 of 13.4 m/s needs arterials above 14 m/s),
-  curves at :data:`LATERAL_ACCEL_MPS2` (drivers accept ~3 m/s^2 in urban turns);
+- free-flow speeds by road class: arterials 17 m/s (61 km/h), local streets 13.5 m/s, times the driver's factor;
+  the real p90 of 13.4 m/s needs arterials above the 50 km/h limit (drivers exceed it); curve speeds from
+  :data:`LATERAL_ACCEL_MPS2`, braking for them planned at :data:`CURVE_DECEL_MPS2`;
 - demand: the gap between vehicles placed on a lane (:data:`SPAWN_GAP_M` + an exponential of mean
-  :data:`SPAWN_MEAN_EXTRA_M`), well below saturation so that most vehicles drive at their desired speed;
-  vehicles start near their desired speed (:data:`START_SPEED_SHARE`) instead of from a crawl;
-- signal timing: green per phase (:data:`GREEN_TWO_PHASE_S`, :data:`GREEN_MULTI_PHASE_S`), yellow, all-red;
-- IDM: time headway, comfortable deceleration, jam distance ranges (drivers in nuScenes keep 1-2 s headways);
-- stop signs: a vehicle comes to a full stop (below :data:`STOP_SIGN_SPEED_MPS` close to the line) for
-  :data:`STOP_SIGN_DWELL_S`, then goes when the junction is free; fewer all-way stops than before (most
-  minor junctions give the main road priority);
-- route choice: the weight of going straight on at a junction (the turning share).
+  :data:`SPAWN_MEAN_EXTRA_M`), below saturation so that most vehicles drive at their desired speed; vehicles start
+  near it (:data:`START_SPEED_SHARE`); vehicles are placed within ``WorldConfig.spawn_radius_m`` (220 m) of the
+  ego's route so that traffic keeps flowing into the annotated area, and annotated within
+  ``WorldConfig.annotation_radius_m`` (80-110 m) so that moving vehicles have their 6 s of future;
+- signal timing: green per phase (:data:`GREEN_TWO_PHASE_S`, :data:`GREEN_MULTI_PHASE_S`), a longer green for the
+  main road's phase where it crosses minor roads (:data:`MAIN_GREEN_S`), yellow, all-red; signals on only
+  :data:`ARTERIAL_LOCAL_SIGNAL_SHARE` of the arterial x local junctions;
+- IDM: time headway, comfortable deceleration, jam distance, car acceleration ranges;
+- junctions: right of way (stop / yield < signalised left turn < main road, ``traffic.priority_ranks``), a vehicle
+  blocks a conflicting connector only until it has passed their shared zone (:data:`CLEAR_MARGIN_M`), patience
+  :data:`DEADLOCK_S`; reservations asked for within a braking-dependent distance (:data:`REQUEST_DECEL_X2_MPS2`);
+- stop signs: a full stop (below :data:`STOP_SIGN_SPEED_MPS` close to the line) for :data:`STOP_SIGN_DWELL_S`, then
+  go when the junction is free; :data:`ALL_STOP_SHARE` all-way stops among the grid's local junctions;
+- geometry: block lengths (:data:`GRID_BLOCK_X_M`), organic lattice spacing and curviness: how often traffic meets
+  a junction;
+- route choice: the weight of going straight on at a junction (:data:`STRAIGHT_WEIGHT`: the turning share).
 """
 
 from __future__ import annotations
@@ -48,9 +60,9 @@ REAL_GOALS_RANGE = (1.591, 4.373)
 LATERAL_ACCEL_MPS2 = 3.3
 """Lateral acceleration drivers accept in curves and turns: the curve speed is sqrt(a / curvature)."""
 ARTERIAL_SPEED_MPS = 17.0
-"""Free-flow speed on arterials (56 km/h) and on connectors/ring lanes before the curve limit."""
+"""Free-flow speed on arterials (61 km/h) and on connectors/ring lanes before the curve limit."""
 LOCAL_SPEED_MPS = 13.5
-"""Free-flow speed on local streets (41 km/h)."""
+"""Free-flow speed on local streets (49 km/h)."""
 CURVE_DECEL_MPS2 = 2.8
 """Deceleration drivers plan with when they slow down for a curve ahead (how early they brake)."""
 CAR_SPEED_FACTOR = (0.85, 1.12)
