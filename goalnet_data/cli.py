@@ -30,6 +30,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "goalnet_data.pipeline.cli",
     "goalnet_data.sources.synthetic.cli",
     "goalnet_data.export.cli",
+    "goalnet_data.realism.cli",
 )
 """Modules providing ``register(subparsers)``; each adds one or more subcommands."""
 
