@@ -118,14 +118,14 @@ def check_out_file(path: str | Path, option: str = "--out", suffixes: Iterable[s
         ValueError: a one-line message naming the option and the path.
     """
     out = Path(path)
+    if out.is_dir():
+        raise ValueError(f"{option} {out}: is a directory, expected a file name")
     if suffixes is not None:
         allowed = tuple(suffixes)
         if out.suffix.lower() not in allowed:
             raise ValueError(
                 f"{option} {out}: unknown file type {out.suffix or '(none)'!r}, use one of {', '.join(allowed)}"
             )
-    if out.is_dir():
-        raise ValueError(f"{option} {out}: is a directory, expected a file name")
     _check_parent(out, option)
     return out
 

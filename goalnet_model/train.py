@@ -323,8 +323,8 @@ def _train(
             rows, loss_value = ranks.reduce_step(params, rows, loss_value)
             if rows and not math.isfinite(loss_value):  # the reduced loss: every rank stops at the same step
                 raise NonFiniteLossError(
-                    f"{shards}: step {step + 1} (epoch {epoch + 1}): the loss is not finite ({loss_value}); "
-                    "training stopped (the last checkpoint, if any, is kept)"
+                    f"{shards}: step {step + 1} (epoch {epoch + 1}): the loss is not finite ({loss_value} on rank "
+                    f"{rank}); training stopped (the last checkpoint, if any, is kept)"
                 )
             if rows == 0:  # every rank is out of data: the epoch ends on all of them at the same step
                 break

@@ -73,7 +73,8 @@ def _sha256(location: DatasetLocation, path: str) -> str:
     return "sha256:" + h.hexdigest()
 
 
-def _runs(values: list[str]) -> list[str]:
+def scene_runs(values: list[str]) -> list[str]:
+    """Consecutive distinct values in order (the scene ids of rows that keep a scene together)."""
     out: list[str] = []
     for v in values:
         if not out or out[-1] != v:
@@ -121,7 +122,7 @@ def check_shard(ds: ShardDataset, index: int) -> tuple[list[str], ShardCheck | N
         )
     if rows != shard.rows:
         problems.append(_problem(path, "rows", f"{rows} in the file, the manifest says {shard.rows}"))
-    runs = _runs(scenes)
+    runs = scene_runs(scenes)
     if len(set(runs)) != len(runs):
         problems.append(_problem(path, "scenes", "a scene's rows are not contiguous"))
     elif tuple(runs) != shard.scenes:
@@ -153,7 +154,7 @@ def _read_back(ds: ShardDataset, path: str, data: pa.Buffer | None) -> tuple[dic
             batch.validate(full=True)
             rows += batch.num_rows
             stats.add_rows(batch)
-            scenes.extend(_runs(batch.column("scene_id").to_pylist()))
+            scenes.extend(scene_runs(batch.column("scene_id").to_pylist()))
         return stats.row_counters(), reader.num_record_batches, rows, scenes
 
 

@@ -39,6 +39,7 @@ from goalnet_data.shards.manifest import (
     SkippedInput,
 )
 from goalnet_data.shards.ownership import BuildJournal
+from goalnet_data.shards.verify import scene_runs
 
 log = logging.getLogger(__name__)
 
@@ -117,7 +118,9 @@ class OpenShard:
         self.stats.merge(stats)
         if table.num_rows:
             self.writer.add(table)
-            self.scenes.append(key)
+            for scene in scene_runs(table.column("scene_id").to_pylist()):  # the rows' scene ids (a key may differ)
+                if not self.scenes or self.scenes[-1] != scene:
+                    self.scenes.append(scene)
 
 
 class DatasetWriter:

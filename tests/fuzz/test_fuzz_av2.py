@@ -171,8 +171,7 @@ def run_case(root: Path, seed: int) -> tuple[str, str]:
     (folder / f"scenario_{SID}.parquet").write_bytes(data)
     (folder / f"log_map_archive_{SID}.json").write_text(map_text)
     source = Av2Source(root / str(seed))
-    B._init_worker(source, PipelineConfig())
-    _, table, _, error, _ = B._process(SID)
+    _, table, _, error, _ = B.process_scene(source, PipelineConfig(), SID)
     if not error:
         assert table is not None
         return "ok", what

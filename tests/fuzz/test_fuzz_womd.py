@@ -152,10 +152,9 @@ def run_case(root: Path, seed: int) -> list[str]:
     path = root / f"case-{seed}.tfrecord"
     path.write_bytes(data)
     source = WomdSource([path])
-    B._init_worker(source, PipelineConfig())
     outcomes = []
     for key in source.scene_keys():
-        _, table, _, error, _ = B._process(key)
+        _, table, _, error, _ = B.process_scene(source, PipelineConfig(), key)
         if not error:
             assert table is not None
             outcomes.append("ok")

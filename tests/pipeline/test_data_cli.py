@@ -76,9 +76,10 @@ def test_inspect_prints_the_dataset_id_and_validate_pins_it(dataset: Path, capsy
 def test_build_allow_empty_flag(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from goalnet_data.sources.nuscenes import build_source
+    from goalnet_data.sources import registry
 
-    monkeypatch.setattr(build_source, "source_from_args", lambda args: ToySource(1, broken=(0,)))
+    # every source the build CLI creates (through the registry) is a toy whose only scene is broken
+    monkeypatch.setattr(registry.SourcePlugin, "create", lambda self, options: ToySource(1, broken=(0,)))
     out = tmp_path / "e"
     assert main(["build", "--source", "nuscenes", "--out", str(out), "--workers", "1"]) == 1
     err = capsys.readouterr().err
