@@ -110,7 +110,7 @@ def test_a_table_of_bad_arguments(clean: Path, run: Path, tmp_path: Path, capsys
         ("goalnet-data", data_main, ["inspect", str(a_file)], "no manifest"),
         ("goalnet-data", data_main, ["render", s, "--sample", "toy-0-s8", "--out", str(tmp_path)], "directory"),
         # its folder is a file
-        ("goalnet-data", data_main, ["render", s, "--sample", "x", "--out", str(a_file / "x.png")], "is not a directory"),
+        ("goalnet-data", data_main, ["render", s, "--sample", "x", "--out", str(a_file / "x.png")], "not a directory"),
         ("goalnet-train", train_main, ["--shards", s, "--out", str(a_file), "--model", "cv", "--quiet"], "not a dir"),
         ("goalnet-train", train_main, ["--shards", str(empty), "--out", str(tmp_path / "r1"), "--quiet"], "no train"),
         ("goalnet-train", train_main, ["--shards", str(tmp_path / "nope"), "--out", str(tmp_path / "r2")], "manifest"),
