@@ -29,3 +29,19 @@ class SchemaVersionError(GoalnetError):
 
 class MapError(GoalnetError):
     """A lane map cannot be used (no lanes, broken connectivity that cannot be repaired)."""
+
+
+class InputLimitError(SourceFormatError):
+    """An input field asks for more than :class:`goalnet_data.limits.InputLimits` allows (checked before allocating).
+
+    A subclass of :class:`SourceFormatError`: the scene or log that holds it is skipped and recorded like any
+    other bad input, and the rest of the build goes on.
+    """
+
+
+class PhysicalValueError(GoalnetError):
+    """A shard row would carry a non-physical value.
+
+    NaN/inf where the schema forbids it, or a size or speed out of range: the row check of
+    :mod:`goalnet_data.pipeline.physical` refused it.
+    """

@@ -188,24 +188,7 @@ class LaneGraph:
             cleaned[s.id] = c
         dropped = [s.id for s in specs if len(cleaned[s.id]) < 2]
         if dropped:
-            drop = set(dropped)
-
-            def resolve(lane: str, seen: frozenset[str]) -> list[str]:
-                if lane not in drop:
-                    return [lane]
-                out: list[str] = []
-                for nxt in succ[lane]:
-                    if nxt not in seen:
-                        out.extend(resolve(nxt, seen | {nxt}))
-                return out
-
-            for lid in ids:
-                if lid in drop:
-                    continue
-                new: list[str] = []
-                for nxt in succ[lid]:
-                    new.extend(resolve(nxt, frozenset({lid, nxt})))
-                succ[lid] = list(dict.fromkeys(new))
+            succ = _bridge(ids, succ, set(dropped))
         kept_specs = [s for s in specs if len(cleaned[s.id]) >= 2]
         index = {s.id: i for i, s in enumerate(kept_specs)}
         return cls(
@@ -257,6 +240,81 @@ class LaneGraph:
         k = min(max(k, 0), hi - lo - 2)
         d = self.points[lo + k + 1] - self.points[lo + k]
         return float(np.arctan2(d[1], d[0]))
+
+
+def _bridge(ids: Sequence[str], succ: dict[str, list[str]], drop: set[str]) -> dict[str, list[str]]:
+    """Successors with the dropped lanes bridged over.
+
+    A kept lane's successors become the kept lanes reachable from it through dropped lanes only (never itself
+    through a dropped lane; a direct self-successor stays).
+
+    Iterative, no recursion: the dropped subgraph's strongly connected components (Tarjan, explicit stack) are
+    visited in reverse topological order, so each component's reachable kept set is built once from its
+    members' kept successors and the sets of the components it leads to. O(lanes + links + output).
+    """
+    reach: dict[str, frozenset[str]] = {}  # dropped lane -> kept lanes reachable through dropped lanes
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on_stack: set[str] = set()
+    stack: list[str] = []
+    for root in (d for d in ids if d in drop):
+        if root in index:
+            continue
+        work: list[tuple[str, int]] = [(root, 0)]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, k = work[-1]
+            nexts = succ[node]
+            while k < len(nexts) and (nexts[k] not in drop or nexts[k] in index):
+                nxt = nexts[k]
+                if nxt in on_stack:
+                    low[node] = min(low[node], index[nxt])
+                k += 1
+            if k < len(nexts):  # descend into an unvisited dropped successor
+                work[-1] = (node, k + 1)
+                nxt = nexts[k]
+                index[nxt] = low[nxt] = len(index)
+                stack.append(nxt)
+                on_stack.add(nxt)
+                work.append((nxt, 0))
+                continue
+            work.pop()
+            if work:
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[node])
+            if low[node] == index[node]:  # node roots a component: pop it, its successors are all done
+                members: list[str] = []
+                while True:
+                    m = stack.pop()
+                    on_stack.discard(m)
+                    members.append(m)
+                    if m == node:
+                        break
+                member_set = set(members)
+                out: set[str] = set()
+                for m in members:
+                    for nxt in succ[m]:
+                        if nxt not in drop:
+                            out.add(nxt)
+                        elif nxt not in member_set:
+                            out |= reach[nxt]
+                frozen = frozenset(out)
+                for m in members:
+                    reach[m] = frozen
+    bridged = dict(succ)
+    for lid in ids:
+        if lid in drop:
+            continue
+        new: list[str] = []
+        for nxt in succ[lid]:
+            if nxt in drop:
+                new.extend(sorted(reach[nxt] - {lid}))
+            else:
+                new.append(nxt)
+        bridged[lid] = list(dict.fromkeys(new))
+    return bridged
 
 
 def _csr(lists: Sequence[Sequence[int]]) -> tuple[IntArray, IntArray]:

@@ -1,8 +1,9 @@
 """A uniform-grid index over polyline segments: "which polylines pass within r of p".
 
-Every segment is registered in each grid cell its bounding box touches. A query gathers the segments of the
-cells that the query disc's bounding box touches and measures exact point-to-segment distances, so results
-are exact whatever the cell size; the cell size only trades memory for candidates per query.
+Every segment is registered in each grid cell that the bounding box of one of its pieces (cell-sized cuts of
+the segment) touches, so memory grows with the total length, not with the segments' bounding-box areas. A query
+gathers the segments of the cells that the query disc's bounding box touches and measures exact point-to-segment
+distances, so results are exact whatever the cell size; the cell size only trades memory for candidates per query.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 _KEY_STRIDE = np.int64(1 << 31)
+_MAX_CELL_INDEX = 1 << 29
+"""Cell indices stay well inside the key stride (at 8 m cells: coordinates up to 4.3e9 m)."""
 
 
 class NearbyPolylines(NamedTuple):
@@ -60,23 +63,41 @@ class SegmentGrid:
         self._seg_poly = np.repeat(np.arange(len(counts), dtype=np.int64), counts - 1)
         self._seg_cum = cum_m[start_idx]
         self._n_polylines = len(counts)
-        lo = np.floor(np.minimum(self._a, self._a + self._v) / self.cell_size_m).astype(np.int64)
-        hi = np.floor(np.maximum(self._a, self._a + self._v) / self.cell_size_m).astype(np.int64)
+        cs = self.cell_size_m
+        if len(points) and not np.abs(points).max() <= _MAX_CELL_INDEX * cs:
+            raise ValueError(f"SegmentGrid: coordinates beyond +-{_MAX_CELL_INDEX * cs:.3g} m cannot be indexed")
+        # Each segment is cut into pieces no longer than a cell, and registered in the cells of each piece's
+        # bounding box: memory is linear in the total length / cell size (a long diagonal segment's own bounding
+        # box would cover (length / cell)^2 cells).
+        seg_len = np.sqrt(np.einsum("ij,ij->i", self._v, self._v))
+        pieces = np.maximum(np.ceil(seg_len / cs), 1).astype(np.int64)
+        piece_seg = np.repeat(np.arange(len(self._a), dtype=np.int64), pieces)
+        k = np.arange(len(piece_seg), dtype=np.int64) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        n = pieces[piece_seg].astype(np.float64)
+        p0 = self._a[piece_seg] + (k / n)[:, None] * self._v[piece_seg]
+        p1 = self._a[piece_seg] + ((k + 1) / n)[:, None] * self._v[piece_seg]
+        lo = np.floor(np.minimum(p0, p1) / cs).astype(np.int64)
+        hi = np.floor(np.maximum(p0, p1) / cs).astype(np.int64)
+        del p0, p1, k, n
         nx = hi[:, 0] - lo[:, 0] + 1
         ny = hi[:, 1] - lo[:, 1] + 1
         n_cells = nx * ny
-        seg_rep = np.repeat(np.arange(len(self._a), dtype=np.int64), n_cells)
+        piece_rep = np.repeat(np.arange(len(piece_seg), dtype=np.int64), n_cells)
+        seg_rep = piece_seg[piece_rep]
         first = np.repeat(np.cumsum(n_cells) - n_cells, n_cells)
-        local = np.arange(len(seg_rep), dtype=np.int64) - first
-        ny_rep = ny[seg_rep]
-        cx = lo[seg_rep, 0] + local // ny_rep
-        cy = lo[seg_rep, 1] + local % ny_rep
+        local = np.arange(len(piece_rep), dtype=np.int64) - first
+        ny_rep = ny[piece_rep]
+        cx = lo[piece_rep, 0] + local // ny_rep
+        cy = lo[piece_rep, 1] + local % ny_rep
         keys = self._key(cx, cy)
-        order = np.argsort(keys, kind="stable")
-        keys = keys[order]
-        self._cell_segments = seg_rep[order]
+        order = np.lexsort((seg_rep, keys))
+        keys, seg_rep = keys[order], seg_rep[order]
+        distinct = np.ones(len(keys), dtype=bool)  # adjacent pieces of one segment share cells: register once
+        distinct[1:] = (keys[1:] != keys[:-1]) | (seg_rep[1:] != seg_rep[:-1])
+        keys = keys[distinct]
+        self._cell_segments = seg_rep[distinct]
         cell_keys, cell_start = np.unique(keys, return_index=True)
-        cell_end = np.append(cell_start[1:], len(keys))
+        cell_end = np.append(cell_start[1:], len(keys))[: len(cell_start)]  # no cells: no ends
         self._cell_keys, self._cell_start, self._cell_end = cell_keys, cell_start, cell_end
         segs = self._cell_segments
         self._cells: dict[int, IntArray] = {

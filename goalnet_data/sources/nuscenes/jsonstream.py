@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from goalnet_data.errors import SourceFormatError
+import numpy as np
+
+from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS
 
 logger = logging.getLogger(__name__)
 
@@ -140,6 +144,8 @@ def _decode_one(decoder: json.JSONDecoder, buf: _Buffer, path: Path, index: int)
         buf.fill(ahead)
         try:
             value, end = decoder.raw_decode(buf.text, buf.pos)
+        except RecursionError:
+            raise _too_deep(path, f"#{index}") from None
         except json.JSONDecodeError as exc:
             near_end = exc.pos >= len(buf.text) - _TAIL_SLACK or exc.msg.startswith("Unterminated string")
             if buf.eof or not near_end:
@@ -158,12 +164,40 @@ def _malformed(path: Path, index: int, offset: int, problem: str) -> SourceForma
     return SourceFormatError(str(path), f"#{index}", "-", f"malformed JSON at character {offset}: {problem}")
 
 
-def load_json(path: str | Path) -> Any:
-    """``json.load`` a small file, turning I/O and syntax errors into :class:`SourceFormatError`."""
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def json_depth(text: str) -> int:
+    """Largest nesting depth of ``[`` / ``{`` in JSON ``text`` (strings skipped), without recursion.
+
+    Malformed text gives some number; the decoder reports the syntax error afterwards.
+    """
+    b = np.frombuffer(_STRING.sub("", text).encode("utf-8", "replace"), dtype=np.uint8)
+    step = ((b == 0x5B) | (b == 0x7B)).astype(np.int64) - ((b == 0x5D) | (b == 0x7D))
+    return int(np.cumsum(step).max(initial=0))
+
+
+def _too_deep(path: Path, record: str, depth: int | None = None) -> InputLimitError:
+    got = "deeper than the decoder's recursion limit" if depth is None else f"{depth} levels deep"
+    return InputLimitError(str(path), record, "-", f"JSON nesting {got} (limit {DEFAULT_LIMITS.max_json_depth})")
+
+
+def load_json(path: str | Path, max_depth: int = DEFAULT_LIMITS.max_json_depth) -> Any:
+    """``json.load`` a small file, turning I/O and syntax errors into :class:`SourceFormatError`.
+
+    The nesting depth is measured first (iteratively): deeper than ``max_depth`` is an
+    :class:`~goalnet_data.errors.InputLimitError`, so no decoder recursion grows with the input.
+    """
     path = Path(path)
     try:
         with path.open("r", encoding="utf-8") as handle:
-            return json.load(handle)
+            text = handle.read()
+        depth = json_depth(text)
+        if depth > max_depth:
+            raise _too_deep(path, "-", depth)
+        return json.loads(text)
+    except RecursionError:
+        raise _too_deep(path, "-") from None
     except OSError as exc:
         raise SourceFormatError(str(path), "-", "-", f"cannot open: {exc.strerror or exc}") from exc
     except json.JSONDecodeError as exc:

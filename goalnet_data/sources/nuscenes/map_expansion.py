@@ -43,11 +43,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
-from goalnet_data.geometry.arcline import SHAPES, ArclinePath, lane_centerline
+from goalnet_data.geometry.arcline import SHAPES, ArclinePath, lane_centerline, num_points
 from goalnet_data.geometry.polygon import distance_to_polygon, points_in_polygon
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most
 from goalnet_data.map import LaneGraph, LaneSpec, LaneType, StopLine, StopLineType, TrafficLight
 from goalnet_data.sources.nuscenes.jsonstream import load_json
-from goalnet_data.sources.nuscenes.records import RecordReader
+from goalnet_data.sources.nuscenes.records import RecordReader, short
 
 logger = logging.getLogger(__name__)
 
@@ -157,9 +158,36 @@ def _parse_version(text: str) -> tuple[int, ...]:
         return ()
 
 
-class _MapParser:
-    def __init__(self, path: Path, data: Any) -> None:
+class _PointBudget:
+    """Lane lengths and the points their discretization will allocate, checked against the limits first."""
+
+    def __init__(self, path: str, resolution_m: float, limits: InputLimits) -> None:
         self.path = path
+        self.resolution_m = resolution_m
+        self.limits = limits
+        self.length_m = 0.0
+        self.points = 0
+
+    def add_lane(self, token: str, paths: tuple[ArclinePath, ...]) -> None:
+        lim = self.limits
+        length = sum(p.length_m for p in paths)  # each part is finite; the sum may not be
+        check_at_most(
+            length, lim.max_lane_length_m, self.path, token, "arcline_path_3.segment_length", "lane length (m)"
+        )
+        points = sum(num_points(p.length_m, self.resolution_m) for p in paths)
+        check_at_most(points, lim.max_lane_points, self.path, token, "arcline_path_3", "centerline points")
+        self.length_m += length
+        self.points += points
+        check_at_most(
+            self.length_m, lim.max_map_lane_length_m, self.path, token, "arcline_path_3", "total lane length (m)"
+        )
+        check_at_most(self.points, lim.max_map_points, self.path, token, "arcline_path_3", "total centerline points")
+
+
+class _MapParser:
+    def __init__(self, path: Path, data: Any, limits: InputLimits = DEFAULT_LIMITS) -> None:
+        self.path = path
+        self.limits = limits
         self.rd = RecordReader(path)
         if not isinstance(data, dict):
             raise SourceFormatError(str(path), "-", "-", f"expected a JSON object, got {type(data).__name__}")
@@ -186,7 +214,11 @@ class _MapParser:
         out: dict[str, tuple[float, float]] = {}
         for i, rec in enumerate(self.data["node"]):
             r = self.rd.obj(rec, i)
-            out[self.rd.str_(r, i, "token")] = (self.rd.float_(r, i, "x"), self.rd.float_(r, i, "y"))
+            xy = (self.rd.float_(r, i, "x"), self.rd.float_(r, i, "y"))
+            tok = self.rd.str_(r, i, "token")
+            for k, v in zip("xy", xy, strict=True):
+                check_at_most(abs(v), self.limits.max_coordinate_m, str(self.path), tok, k, "|coordinate| (m)")
+            out[tok] = xy
         return out
 
     def polygon(self, layer: str, record: dict[str, Any], index: int) -> NDArray[np.float64]:
@@ -223,18 +255,21 @@ class _MapParser:
         for field, n in (("start_pose", 3), ("segment_length", 3)):
             v = rec.get(field)
             if not isinstance(v, list) or len(v) != n or not all(_is_number(x) for x in v):
-                raise err(field, f"expected {n} numbers, got {v!r}")
+                raise err(field, f"expected {n} numbers, got {short(v)}")
             if not all(math.isfinite(x) for x in v):
-                raise err(field, f"non-finite value in {v!r}")
+                raise err(field, f"non-finite value in {short(v)}")
             values[field] = tuple(float(x) for x in v)
+        for x in values["start_pose"][:2]:
+            lim = self.limits.max_coordinate_m
+            check_at_most(abs(x), lim, str(self.path), token, f"{where}.start_pose", "|x|, |y| (m)")
         if any(x < 0 for x in values["segment_length"]):
             raise err("segment_length", f"negative length in {values['segment_length']!r}")
         shape = rec.get("shape")
         if shape not in SHAPES:
-            raise err("shape", f"expected one of {SHAPES}, got {shape!r}")
+            raise err("shape", f"expected one of {SHAPES}, got {short(shape)}")
         radius: Any = rec.get("radius")
         if not _is_number(radius) or not math.isfinite(radius) or radius <= 0:
-            raise err("radius", f"expected a finite number > 0, got {radius!r}")
+            raise err("radius", f"expected a finite number > 0, got {short(radius)}")
         return ArclinePath(values["start_pose"], shape, float(radius), values["segment_length"])
 
     def outgoing(self, token: str) -> tuple[str, ...]:
@@ -257,6 +292,7 @@ def load_map(
     resolution_m: float = DEFAULT_RESOLUTION_M,
     *,
     skip_lanes_without_arclines: bool = False,
+    limits: InputLimits = DEFAULT_LIMITS,
 ) -> MapData:
     """Read one map expansion file (see the module docstring for the rules).
 
@@ -268,19 +304,23 @@ def load_map(
             ``arcline_path_3`` entry is missing or empty; the lane graph bridges over them (their
             predecessors get their successors) and lists them in ``repairs.dropped_lanes``, and
             :attr:`MapData.lanes_without_arclines` names them. Malformed arcline records still raise.
+        limits: resource bounds, checked before the centerlines are discretized (lane length, points per lane
+            and per map, coordinates, JSON depth).
 
     Returns:
         :class:`MapData`.
 
     Raises:
         SourceFormatError: unknown map or bad content.
+        InputLimitError: (a SourceFormatError) the map asks for more than ``limits`` allow.
         ValueError: ``resolution_m`` is not > 0.
     """
     if not resolution_m > 0:
         raise ValueError(f"load_map: resolution_m must be > 0, got {resolution_m}")
     path = map_path(dataroot, map_name)
-    mp = _MapParser(path, load_json(path))
+    mp = _MapParser(path, load_json(path, max_depth=limits.max_json_depth), limits)
     rd = mp.rd
+    budget = _PointBudget(str(path), resolution_m, limits)
     arclines: dict[str, tuple[ArclinePath, ...]] = {}
     centerlines: dict[str, NDArray[np.float64]] = {}
     lane_types: dict[str, LaneType] = {}
@@ -295,7 +335,9 @@ def load_map(
                 raise rd.error(r, i, "token", "duplicate lane / lane_connector token")
             kind = r.get("lane_type", "CAR") if layer == "lane" else "CAR"
             if kind not in _LANE_TYPES:
-                raise rd.error(r, i, "lane_type", f"unknown lane type {kind!r}; expected one of {sorted(_LANE_TYPES)}")
+                raise rd.error(
+                    r, i, "lane_type", f"unknown lane type {short(kind)}; expected one of {sorted(_LANE_TYPES)}"
+                )
             lane_types[tok] = _LANE_TYPES[kind]
             tokens.append(tok)
             if skip_lanes_without_arclines and not mp.data["arcline_path_3"].get(tok):
@@ -303,6 +345,7 @@ def load_map(
                 centerlines[tok] = np.zeros((0, 2))
                 continue
             arclines[tok] = mp.arclines(tok, layer)
+            budget.add_lane(tok, arclines[tok])
             centerlines[tok] = lane_centerline(arclines[tok], resolution_m)[:, :2]
     intersections = _intersection_polygons(mp)
     specs: list[LaneSpec] = []
@@ -378,7 +421,7 @@ def _stop_lines(mp: _MapParser) -> tuple[tuple[StopLine, ...], dict[str, list[ND
         kind = rd.str_(r, i, "stop_line_type")
         if kind not in StopLineType.__members__:
             raise rd.error(
-                r, i, "stop_line_type", f"unknown type {kind!r}; expected one of {list(StopLineType.__members__)}"
+                r, i, "stop_line_type", f"unknown type {short(kind)}; expected one of {list(StopLineType.__members__)}"
             )
         poly = mp.polygon("stop_line", r, i)
         if len(poly) == 0:
@@ -411,7 +454,7 @@ def _traffic_lights(
         tok = rd.str_(r, i, "token", allow_empty=False)
         pose = rd.get(r, i, "pose")
         if not isinstance(pose, dict):
-            raise rd.error(r, i, "pose", f"expected an object with tx, ty, got {pose!r}")
+            raise rd.error(r, i, "pose", f"expected an object with tx, ty, got {short(pose)}")
         xy = [rd.finite(r, i, f"pose.{k}", pose.get(k)) for k in ("tx", "ty")]
         controlled: list[str] = []
         for poly in light_lines.get(tok, []):

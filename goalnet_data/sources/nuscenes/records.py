@@ -3,10 +3,23 @@
 from __future__ import annotations
 
 import math
+import reprlib
 from pathlib import Path
 from typing import Any
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_timestamp_us
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel = 3
+_SHORT.maxlist = _SHORT.maxdict = 6
+_SHORT.maxstring = _SHORT.maxother = 60
+_SHORT.maxlong = 40
+
+
+def short(value: Any) -> str:
+    """A bounded, one-line ``repr`` of a bad value for an error message (deep or huge values are cut)."""
+    return _SHORT.repr(value).replace("\n", " ")
 
 
 def record_id(record: Any, index: int) -> str:
@@ -49,7 +62,7 @@ class RecordReader:
         """A string field (``""`` means "none" in nuScenes; refused when ``allow_empty`` is False)."""
         value = self.get(record, index, field)
         if not isinstance(value, str):
-            raise self.error(record, index, field, f"expected a string, got {value!r}")
+            raise self.error(record, index, field, f"expected a string, got {short(value)}")
         if not value and not allow_empty:
             raise self.error(record, index, field, "empty")
         return value
@@ -58,14 +71,22 @@ class RecordReader:
         """An integer field (bools refused)."""
         value = self.get(record, index, field)
         if not isinstance(value, int) or isinstance(value, bool):
-            raise self.error(record, index, field, f"expected an integer, got {value!r}")
+            raise self.error(record, index, field, f"expected an integer, got {short(value)}")
+        return value
+
+    def timestamp_us(
+        self, record: dict[str, Any], index: int, field: str, limits: InputLimits = DEFAULT_LIMITS
+    ) -> int:
+        """An integer timestamp in microseconds inside the limits' range (an InputLimitError otherwise)."""
+        value = self.int_(record, index, field)
+        check_timestamp_us(value, limits, self.path, record_id(record, index), field)
         return value
 
     def bool_(self, record: dict[str, Any], index: int, field: str) -> bool:
         """A boolean field."""
         value = self.get(record, index, field)
         if not isinstance(value, bool):
-            raise self.error(record, index, field, f"expected true/false, got {value!r}")
+            raise self.error(record, index, field, f"expected true/false, got {short(value)}")
         return value
 
     def float_(self, record: dict[str, Any], index: int, field: str) -> float:
@@ -76,24 +97,24 @@ class RecordReader:
     def finite(self, record: dict[str, Any], index: int, field: str, value: Any) -> float:
         """``value`` as a finite float, or an error naming ``field``."""
         if not isinstance(value, (int, float)) or isinstance(value, bool):
-            raise self.error(record, index, field, f"expected a number, got {value!r}")
+            raise self.error(record, index, field, f"expected a number, got {short(value)}")
         out = float(value)
         if not math.isfinite(out):
-            raise self.error(record, index, field, f"non-finite value {value!r}")
+            raise self.error(record, index, field, f"non-finite value {short(value)}")
         return out
 
     def floats(self, record: dict[str, Any], index: int, field: str, n: int) -> list[float]:
         """A list of exactly ``n`` finite numbers."""
         value = self.get(record, index, field)
         if not isinstance(value, list) or len(value) != n:
-            raise self.error(record, index, field, f"expected a list of {n} numbers, got {value!r}")
+            raise self.error(record, index, field, f"expected a list of {n} numbers, got {short(value)}")
         return [self.finite(record, index, field, v) for v in value]
 
     def str_list(self, record: dict[str, Any], index: int, field: str) -> list[str]:
         """A list of strings."""
         value = self.get(record, index, field)
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            raise self.error(record, index, field, f"expected a list of strings, got {value!r}")
+            raise self.error(record, index, field, f"expected a list of strings, got {short(value)}")
         return value
 
 

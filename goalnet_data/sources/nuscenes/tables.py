@@ -199,7 +199,7 @@ def load_tables(dataroot: str | Path, version: str, chunk_chars: int = DEFAULT_C
     sample_next_tok: list[tuple[str, int, dict[str, Any], RecordReader]] = []
     for i, r, rd in _records(paths["sample"], chunk_chars):
         sample_tok.append(rd.str_(r, i, "token", allow_empty=False))
-        sample_ts.append(rd.int_(r, i, "timestamp"))
+        sample_ts.append(rd.timestamp_us(r, i, "timestamp"))
         sample_scene.append(resolve_ref(scene_index, rd, r, i, "scene_token", "scene"))
         sample_next_tok.append((rd.str_(r, i, "next"), i, r, rd))
     sample_index = _index(sample_tok, paths["sample"])

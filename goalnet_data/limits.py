@@ -1,0 +1,91 @@
+"""Resource bounds on what one input may ask for, checked by the sources before they allocate.
+
+One frozen config, :class:`InputLimits`, with defaults far above real data (the real figure is noted next to
+each) so that only corrupt or hostile inputs trip them. A violation is an
+:class:`~goalnet_data.errors.InputLimitError` naming the file, record and field: the scene or log holding it is
+skipped and recorded, the others build. :data:`DEFAULT_LIMITS` is what the readers use unless given others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from goalnet_data.errors import InputLimitError
+
+
+@dataclasses.dataclass(frozen=True)
+class InputLimits:
+    """Bounds per input (a map, a log, a table record).
+
+    Attributes:
+        max_lane_length_m: one lane or lane connector (nuScenes: < 300 m; MCAP lane maps: < 1 km).
+        max_map_lane_length_m: all lanes of one map together (nuScenes boston-seaport: about 150 km).
+        max_lane_points: centerline points of one lane as stored or after discretization (< 2,000 real).
+        max_map_points: centerline points of one map after discretization (boston at 0.25 m: about 0.7 M).
+        max_coordinate_m: |x|, |y| of any map or agent coordinate in the world frame (nuScenes < 3,000 m;
+            UTM northings < 1e7 m).
+        max_map_extent_m: width and height of a map's lane bounding box (nuScenes < 4 km).
+        max_json_depth: nesting depth of a JSON document (nuScenes tables 3, map expansion 4, lane maps 5).
+        max_record_bytes: one MCAP record, compressed chunk or JSON message (real chunks: a few MiB).
+        max_chunk_uncompressed_bytes: one MCAP chunk after decompression (real: < 64 MiB).
+        min_timestamp_us: earliest timestamp accepted (1970-01-01).
+        max_timestamp_us: latest timestamp accepted (2100-01-01; int64 ns holds up to 2262).
+        max_agents: agents of one scene or log window (nuScenes scenes < 300, dense logs < 5,000).
+        max_frames: frames of one scene or log window (a 30 s window at 2 Hz: 61).
+    """
+
+    max_lane_length_m: float = 10_000.0
+    max_map_lane_length_m: float = 5_000_000.0
+    max_lane_points: int = 200_000
+    max_map_points: int = 20_000_000
+    max_coordinate_m: float = 1e8
+    max_map_extent_m: float = 1e6
+    max_json_depth: int = 64
+    max_record_bytes: int = 1 << 30
+    max_chunk_uncompressed_bytes: int = 1 << 30
+    min_timestamp_us: int = 0
+    max_timestamp_us: int = 4_102_444_800_000_000
+    max_agents: int = 100_000
+    max_frames: int = 100_000
+
+    def __post_init__(self) -> None:
+        """Check that every bound is positive."""
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name != "min_timestamp_us" and not v > 0:
+                raise ValueError(f"InputLimits.{f.name} must be > 0, got {v}")
+        if self.min_timestamp_us >= self.max_timestamp_us:
+            raise ValueError("InputLimits: min_timestamp_us must be < max_timestamp_us")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return dataclasses.asdict(self)
+
+
+DEFAULT_LIMITS = InputLimits()
+"""The limits the readers use by default."""
+
+
+def check_at_most(value: float, limit: float, path: str, record: str, field: str, what: str) -> None:
+    """Raise :class:`InputLimitError` when ``value`` exceeds ``limit`` (or is NaN).
+
+    Args:
+        value: the size asked for.
+        limit: its bound.
+        path: the input file.
+        record: the record holding the field.
+        field: the field.
+        what: what ``value`` measures, for the message ("lane length (m)").
+    """
+    if not value <= limit:
+        raise InputLimitError(path, record, field, f"{what} {value:.6g} exceeds the limit {limit:.6g}")
+
+
+def check_timestamp_us(value: int, limits: InputLimits, path: str, record: str, field: str) -> None:
+    """Raise :class:`InputLimitError` when a timestamp (microseconds) lies outside the limits' range."""
+    if not limits.min_timestamp_us <= value <= limits.max_timestamp_us:
+        raise InputLimitError(
+            path, record, field,
+            f"timestamp {value} us outside [{limits.min_timestamp_us}, {limits.max_timestamp_us}]",
+        )  # fmt: skip
