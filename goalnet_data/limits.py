@@ -9,7 +9,11 @@ skipped and recorded, the others build. :data:`DEFAULT_LIMITS` is what the reade
 from __future__ import annotations
 
 import dataclasses
+import re
+import reprlib
 from typing import Any
+
+import numpy as np
 
 from goalnet_data.errors import InputLimitError
 
@@ -89,3 +93,28 @@ def check_timestamp_us(value: int, limits: InputLimits, path: str, record: str, 
             path, record, field,
             f"timestamp {value} us outside [{limits.min_timestamp_us}, {limits.max_timestamp_us}]",
         )  # fmt: skip
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def json_depth(text: str) -> int:
+    """Largest nesting depth of ``[`` / ``{`` in JSON ``text`` (strings skipped), without recursion.
+
+    Malformed text gives some number; the decoder reports the syntax error afterwards.
+    """
+    b = np.frombuffer(_STRING.sub("", text).encode("utf-8", "replace"), dtype=np.uint8)
+    step = ((b == 0x5B) | (b == 0x7B)).astype(np.int64) - ((b == 0x5D) | (b == 0x7D))
+    return int(np.cumsum(step).max(initial=0))
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel = 3
+_SHORT.maxlist = _SHORT.maxdict = 6
+_SHORT.maxstring = _SHORT.maxother = 60
+_SHORT.maxlong = 40
+
+
+def short(value: Any) -> str:
+    """A bounded, one-line ``repr`` of a bad value for an error message (deep or huge values are cut)."""
+    return _SHORT.repr(value).replace("\n", " ")

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most, short
 from goalnet_data.map import LaneGraph, LaneSpec, LaneType, LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.probe import ChannelInfo
@@ -82,9 +83,10 @@ class SceneMap:
 class _Fields:
     """Typed field access that names the field in errors."""
 
-    def __init__(self, path: str, record: str) -> None:
+    def __init__(self, path: str, record: str, limits: InputLimits = DEFAULT_LIMITS) -> None:
         self.path = path
         self.record = record
+        self.limits = limits
 
     def error(self, field: str, problem: str) -> SourceFormatError:
         return SourceFormatError(self.path, self.record, field, problem)
@@ -108,6 +110,17 @@ class _Fields:
             raise self.error(field, f"expected [[x, y], ...], got shape {arr.shape}")
         if not np.isfinite(arr).all():
             raise self.error(field, "non-finite coordinate")
+        lim = self.limits
+        check_at_most(float(np.abs(arr).max()), lim.max_coordinate_m, self.path, self.record, field, "|coordinate| (m)")
+        return arr
+
+    def lane_points(self, v: Any, field: str) -> np.ndarray[Any, np.dtype[np.float64]]:
+        """A centerline, its point count and length checked against the limits (the grid index allocates per m)."""
+        if isinstance(v, list):
+            check_at_most(len(v), self.limits.max_lane_points, self.path, self.record, field, "centerline points")
+        arr = self.points(v, field, 1)
+        length = float(np.hypot(*np.diff(arr, axis=0).T).sum()) if len(arr) > 1 else 0.0
+        check_at_most(length, self.limits.max_lane_length_m, self.path, self.record, field, "lane length (m)")
         return arr
 
     def strings(self, v: Any, field: str) -> tuple[str, ...]:
@@ -116,34 +129,45 @@ class _Fields:
         return tuple(v)
 
 
-def parse_lane_map(obj: Any, path: str, record: str) -> LaneMapParts:
+def parse_lane_map(obj: Any, path: str, record: str, limits: InputLimits = DEFAULT_LIMITS) -> LaneMapParts:
     """Validate and convert one ``goalnet.LaneMap`` message (see :func:`.contract.lane_map_schema`).
 
     Raises:
         SourceFormatError: a field is missing, mistyped or out of range (the message names it).
+        InputLimitError: (a SourceFormatError) a lane, or the lanes together, exceed ``limits``.
     """
-    f = _Fields(path, record)
+    f = _Fields(path, record, limits)
     if not isinstance(obj, dict):
         raise f.error("<message>", "expected a JSON object")
     map_name = f.get(obj, "map_name", "map_name", str)
     frame_id = f.get(obj, "frame_id", "frame_id", str)
     if frame_id != C.WORLD_FRAME:
-        raise f.error("frame_id", f"expected {C.WORLD_FRAME!r}, got {frame_id!r}")
+        raise f.error("frame_id", f"expected {C.WORLD_FRAME!r}, got {short(frame_id)}")
     lanes_raw = f.get(obj, "lanes", "lanes", list)
     lanes = []
+    total_m = 0.0
+    total_points = 0
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     for i, ln in enumerate(lanes_raw):
         at = f"lanes[{i}]"
         if not isinstance(ln, dict):
             raise f.error(at, "expected an object")
         lid = f.get(ln, "id", f"{at}.id", str)
-        centerline = f.points(ln.get("centerline"), f"{at}.centerline", 1)
+        centerline = f.lane_points(ln.get("centerline"), f"{at}.centerline")
+        total_points += len(centerline)
+        total_m += float(np.hypot(*np.diff(centerline, axis=0).T).sum()) if len(centerline) > 1 else 0.0
+        check_at_most(total_points, limits.max_map_points, path, record, f"{at}.centerline", "total centerline points")
+        check_at_most(total_m, limits.max_map_lane_length_m, path, record, f"{at}.centerline", "total lane length (m)")
+        lo, hi = np.minimum(lo, centerline.min(axis=0)), np.maximum(hi, centerline.max(axis=0))
+        extent = float((hi - lo).max())
+        check_at_most(extent, limits.max_map_extent_m, path, record, f"{at}.centerline", "map extent (m)")
         succ = f.strings(ln.get("successors", []), f"{at}.successors")
         inter = ln.get("is_intersection")
         if inter is not None and not isinstance(inter, bool):
             raise f.error(f"{at}.is_intersection", f"expected a boolean, got {type(inter).__name__}")
         kind = ln.get("lane_type", "VEHICLE")
         if kind not in C.LANE_TYPES:
-            raise f.error(f"{at}.lane_type", f"expected one of {list(C.LANE_TYPES)}, got {kind!r}")
+            raise f.error(f"{at}.lane_type", f"expected one of {list(C.LANE_TYPES)}, got {short(kind)}")
         lanes.append(LaneSpec(lid, centerline, succ, inter, LaneType[kind]))
     seen: Counter[str] = Counter(ln.id for ln in lanes)
     dup = [k for k, c in seen.items() if c > 1]
@@ -158,7 +182,7 @@ def parse_lane_map(obj: Any, path: str, record: str) -> LaneMapParts:
         poly = f.points(sl.get("polygon"), f"{at}.polygon", 1)
         kind = sl.get("type")
         if kind not in C.STOP_LINE_TYPES:
-            raise f.error(f"{at}.type", f"expected one of {list(C.STOP_LINE_TYPES)}, got {kind!r}")
+            raise f.error(f"{at}.type", f"expected one of {list(C.STOP_LINE_TYPES)}, got {short(kind)}")
         stops.append(StopLine(sid, poly, StopLineType[kind]))
     lights = []
     for i, tl in enumerate(f.get(obj, "traffic_lights", "traffic_lights", list)):

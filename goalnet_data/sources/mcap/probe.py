@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import os
 import struct
 import zlib
 from collections import Counter
@@ -15,7 +16,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits
 from goalnet_data.sources.mcap import contract as C
 
 
@@ -146,37 +148,124 @@ def format_error(path: str, where: str, exc: BaseException) -> SourceFormatError
     return SourceFormatError(path, where, "mcap", problem)
 
 
-def open_log(path: str) -> io.BufferedReader:
-    """Open ``path`` for reading; a missing or unreadable file is a :class:`SourceFormatError`."""
+class BoundedLog(io.BufferedReader):
+    """A log file that refuses, before allocating, a read or seek its size cannot satisfy.
+
+    The mcap library trusts the length fields it reads: a record length of 2**40 asked for a 1 TiB buffer
+    (MemoryError) and 2**63 overflowed. Every read here is checked against the bytes left in the file and
+    :attr:`InputLimits.max_record_bytes`, every absolute seek against the file size; a violation is an
+    :class:`~goalnet_data.errors.InputLimitError` naming the file and offset.
+    """
+
+    def __init__(self, raw: io.FileIO, path: str, limits: InputLimits = DEFAULT_LIMITS) -> None:
+        """Wrap ``raw`` (an open file) read from ``path``."""
+        super().__init__(raw)
+        self.path = path
+        self.limits = limits
+        self.size = os.fstat(raw.fileno()).st_size
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        """``read(size)``, refused when ``size`` runs past the end of the file or over the record limit."""
+        if size is not None and size > 0:
+            at = self.tell()
+            if size > self.size - at or size > self.limits.max_record_bytes:
+                raise InputLimitError(
+                    self.path, f"record at byte {at}", "length",
+                    f"asks for {size} bytes but {max(self.size - at, 0)} are left in the file "
+                    f"(limit {self.limits.max_record_bytes}): truncated or corrupt",
+                )  # fmt: skip
+        return super().read(size)
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET, /) -> int:
+        """``seek``, refused when the target lies outside the file."""
+        base = {io.SEEK_SET: 0, io.SEEK_CUR: self.tell(), io.SEEK_END: self.size}.get(whence, 0)
+        if not 0 <= base + offset <= self.size:
+            raise InputLimitError(
+                self.path, "index", "offset", f"points at byte {base + offset}, outside the {self.size}-byte file"
+            )
+        return super().seek(offset, whence)
+
+
+def open_log(path: str, limits: InputLimits = DEFAULT_LIMITS) -> BoundedLog:
+    """Open ``path`` for bounded reading; a missing or unreadable file is a :class:`SourceFormatError`."""
     try:
-        return open(path, "rb")
+        return BoundedLog(io.FileIO(path, "rb"), path, limits)
     except OSError as exc:
         raise SourceFormatError(path, "file", "path", f"cannot open: {exc.strerror}") from exc
 
 
-def _summary(path: str, fh: io.BufferedReader) -> Any:
+def decompressed_records(path: str, chunk: Any, limits: InputLimits = DEFAULT_LIMITS) -> list[Any]:
+    """The records of one chunk, its size checked before it is decompressed (CRC checked after).
+
+    ``mcap.stream_reader.breakup_chunk`` trusts the chunk's ``uncompressed_size`` and the frame's own content
+    size; both are bounded here by :attr:`InputLimits.max_chunk_uncompressed_bytes`, and lz4 frames that do not
+    state their size are decompressed with that bound.
+
+    Raises:
+        InputLimitError: the chunk would decompress to more than the limit.
+    """
+    from mcap.stream_reader import breakup_chunk
+
+    cap = limits.max_chunk_uncompressed_bytes
+    where = f"chunk starting at log_time {chunk.message_start_time}"
+
+    def too_big(n: int) -> InputLimitError:
+        return InputLimitError(path, where, "uncompressed_size", f"{n} bytes exceeds the limit {cap}")
+
+    if chunk.uncompressed_size > cap:
+        raise too_big(chunk.uncompressed_size)
+    if chunk.compression == "zstd":
+        import zstandard
+
+        stated = zstandard.frame_content_size(chunk.data)
+        if stated > cap:
+            raise too_big(stated)
+        data = zstandard.decompress(chunk.data, max_output_size=max(chunk.uncompressed_size, 1))
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        out = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=cap + 1)
+        if len(out) > cap:
+            raise too_big(len(out))
+        data = out
+    else:
+        data = chunk.data
+    return list(breakup_chunk(dataclasses.replace(chunk, compression="", data=data), validate_crc=True))
+
+
+def _summary(path: str, fh: BoundedLog) -> Any:
     """The summary of a seekable file, or None when it has none (or a broken one: read linearly then)."""
     from mcap.exceptions import InvalidMagic
     from mcap.reader import SeekingReader
 
     try:
-        reader = SeekingReader(fh, validate_crcs=True)
+        reader = SeekingReader(fh, validate_crcs=True, record_size_limit=fh.limits.max_record_bytes)
+    except InputLimitError:
+        raise
     except InvalidMagic as exc:
         raise format_error(path, "header", exc) from exc
     except mcap_errors() as exc:
         raise format_error(path, "header", exc) from exc
+    fallback: tuple[type[BaseException], ...] = (InputLimitError, *mcap_errors())
     try:
         return reader.get_summary()
-    except mcap_errors():
-        return None  # no footer (truncated or streamed): the linear reader says what is wrong
+    except fallback:
+        fh.seek(0)
+        return None  # no footer, or a broken summary (truncated or streamed): the linear reader says what is wrong
 
 
-def linear_records(path: str, fh: io.BufferedReader) -> Iterator[Any]:
-    """Every record of the file from its start, chunks broken up one at a time, CRCs checked."""
+def linear_records(path: str, fh: BoundedLog) -> Iterator[Any]:
+    """Every record of the file from its start, chunks broken up one at a time (bounded), CRCs checked."""
+    from mcap.records import Chunk
     from mcap.stream_reader import StreamReader
 
     fh.seek(0)
-    yield from StreamReader(fh, skip_magic=False, validate_crcs=True).records
+    reader = StreamReader(fh, skip_magic=False, emit_chunks=True, validate_crcs=True, record_size_limit=None)
+    for rec in reader.records:
+        if isinstance(rec, Chunk):
+            yield from decompressed_records(path, rec, fh.limits)
+        else:
+            yield rec
 
 
 def probe_log(path: str | Path) -> LogProbe:
@@ -246,7 +335,7 @@ def _info(channel: Any, schema: Any, count: int) -> ChannelInfo:
 Pairs = tuple[tuple[str, str], ...]
 
 
-def _metadata_seeking(path: str, fh: io.BufferedReader, summary: Any) -> tuple[tuple[str, Pairs], ...]:
+def _metadata_seeking(path: str, fh: BoundedLog, summary: Any) -> tuple[tuple[str, Pairs], ...]:
     from mcap.records import Metadata
 
     out: list[tuple[str, Pairs]] = []

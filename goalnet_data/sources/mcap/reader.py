@@ -21,21 +21,23 @@ corrupt raises :class:`~goalnet_data.errors.SourceFormatError` with a one-line m
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import logging
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, json_depth
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.collect import Collector, Snapshots, Transforms
 from goalnet_data.sources.mcap.probe import (
+    BoundedLog,
     ChannelInfo,
     LogProbe,
     Role,
     channel_role,
+    decompressed_records,
     format_error,
     linear_records,
     mcap_errors,
@@ -189,7 +191,7 @@ def read_log(
 
 def _iter_messages(
     path: str,
-    fh: io.BufferedReader,
+    fh: BoundedLog,
     probe: LogProbe,
     topics: set[str],
     untimed: set[str],
@@ -233,7 +235,7 @@ def _iter_messages(
 
 
 def _iter_indexed(
-    fh: io.BufferedReader, topics: set[str], lo: int | None, hi: int | None
+    fh: BoundedLog, topics: set[str], lo: int | None, hi: int | None
 ) -> Iterator[tuple[Any, Any, Any]]:
     """Messages of ``topics`` with log time in [lo, hi), through the chunk index, one chunk in memory at a time.
 
@@ -242,10 +244,8 @@ def _iter_indexed(
     from mcap.data_stream import ReadDataStream
     from mcap.reader import SeekingReader
     from mcap.records import Chunk, Message
-    from mcap.stream_reader import breakup_chunk
-
     fh.seek(0)
-    summary = SeekingReader(fh, validate_crcs=True).get_summary()
+    summary = SeekingReader(fh, validate_crcs=True, record_size_limit=fh.limits.max_record_bytes).get_summary()
     if summary is None:  # pragma: no cover - the probe found an index
         return
     wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
@@ -259,7 +259,7 @@ def _iter_indexed(
     for ci in sorted(chunks, key=lambda c: c.chunk_start_offset):
         fh.seek(ci.chunk_start_offset + 1 + 8)
         chunk = Chunk.read(ReadDataStream(fh))
-        for rec in breakup_chunk(chunk, validate_crc=True):
+        for rec in decompressed_records(fh.path, chunk, fh.limits):
             if not isinstance(rec, Message) or rec.channel_id not in wanted:
                 continue
             if (lo is not None and rec.log_time < lo) or (hi is not None and rec.log_time >= hi):
@@ -294,13 +294,19 @@ def _decode(
         ) from exc
 
 
-def _json(path: str, topic: str, message: Any) -> Any:
+def _json(path: str, topic: str, message: Any, limits: InputLimits = DEFAULT_LIMITS) -> Any:
+    record = f"message at log_time {message.log_time} on {topic}"
     try:
-        return json.loads(message.data)
+        text = bytes(message.data).decode("utf-8")
+        depth = json_depth(text)
+        if depth > limits.max_json_depth:
+            problem = f"JSON nested {depth} levels deep (limit {limits.max_json_depth})"
+            raise InputLimitError(path, record, "data", problem)
+        return json.loads(text)
+    except RecursionError:
+        raise InputLimitError(path, record, "data", "JSON nested deeper than the decoder's recursion limit") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SourceFormatError(
-            path, f"message at log_time {message.log_time} on {topic}", "data", f"bad JSON ({exc})"
-        ) from exc
+        raise SourceFormatError(path, record, "data", f"bad JSON ({exc})") from exc
 
 
 def _light_states(path: str, topic: str, t: int, obj: Any) -> list[tuple[int, str, str]]:

@@ -18,15 +18,12 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from goalnet_data.errors import InputLimitError, SourceFormatError
-from goalnet_data.limits import DEFAULT_LIMITS
+from goalnet_data.limits import DEFAULT_LIMITS, json_depth
 
 logger = logging.getLogger(__name__)
 
@@ -162,19 +159,6 @@ def _decode_one(decoder: json.JSONDecoder, buf: _Buffer, path: Path, index: int)
 
 def _malformed(path: Path, index: int, offset: int, problem: str) -> SourceFormatError:
     return SourceFormatError(str(path), f"#{index}", "-", f"malformed JSON at character {offset}: {problem}")
-
-
-_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
-
-
-def json_depth(text: str) -> int:
-    """Largest nesting depth of ``[`` / ``{`` in JSON ``text`` (strings skipped), without recursion.
-
-    Malformed text gives some number; the decoder reports the syntax error afterwards.
-    """
-    b = np.frombuffer(_STRING.sub("", text).encode("utf-8", "replace"), dtype=np.uint8)
-    step = ((b == 0x5B) | (b == 0x7B)).astype(np.int64) - ((b == 0x5D) | (b == 0x7D))
-    return int(np.cumsum(step).max(initial=0))
 
 
 def _too_deep(path: Path, record: str, depth: int | None = None) -> InputLimitError:

@@ -45,10 +45,10 @@ from numpy.typing import NDArray
 from goalnet_data.errors import SourceFormatError
 from goalnet_data.geometry.arcline import SHAPES, ArclinePath, lane_centerline, num_points
 from goalnet_data.geometry.polygon import distance_to_polygon, points_in_polygon
-from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most, short
 from goalnet_data.map import LaneGraph, LaneSpec, LaneType, StopLine, StopLineType, TrafficLight
 from goalnet_data.sources.nuscenes.jsonstream import load_json
-from goalnet_data.sources.nuscenes.records import RecordReader, short
+from goalnet_data.sources.nuscenes.records import RecordReader
 
 logger = logging.getLogger(__name__)
 

@@ -3,23 +3,11 @@
 from __future__ import annotations
 
 import math
-import reprlib
 from pathlib import Path
 from typing import Any
 
 from goalnet_data.errors import SourceFormatError
-from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_timestamp_us
-
-_SHORT = reprlib.Repr()
-_SHORT.maxlevel = 3
-_SHORT.maxlist = _SHORT.maxdict = 6
-_SHORT.maxstring = _SHORT.maxother = 60
-_SHORT.maxlong = 40
-
-
-def short(value: Any) -> str:
-    """A bounded, one-line ``repr`` of a bad value for an error message (deep or huge values are cut)."""
-    return _SHORT.repr(value).replace("\n", " ")
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_timestamp_us, short
 
 
 def record_id(record: Any, index: int) -> str:
