@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from goalnet_data.errors import InputLimitError
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, short
 from goalnet_data.sources.mcap import contract as C
 
 
@@ -97,7 +99,10 @@ class Interner:
 class Collector:
     """Accumulates decoded messages into compact arrays (the hot loop of the ingest)."""
 
-    def __init__(self) -> None:
+    def __init__(self, path: str = "", limits: InputLimits = DEFAULT_LIMITS) -> None:
+        self.path = path
+        self.min_ns = limits.min_timestamp_us * 1000
+        self.max_ns = limits.max_timestamp_us * 1000
         self.log_times = array("q")
         self.snap = array("i")
         self.times = array("q")
@@ -137,6 +142,8 @@ class Collector:
             size_ext((sz.x, sz.y, sz.z))
             ts = e.timestamp
             t = ts.seconds * 1_000_000_000 + ts.nanos
+            if t and not self.min_ns <= t <= self.max_ns:
+                self._bad_time(f"message at log_time {log_time}, entity {short(e.id)}", "timestamp", t)
             self.times.append(t if t else log_time)
             self.eid.append(ids(e.id))
             self.frame.append(frames(e.frame_id))
@@ -163,11 +170,23 @@ class Collector:
         """Append one decoded ``foxglove.FrameTransform`` received at ``log_time`` ns."""
         ts = tf.timestamp
         t = ts.seconds * 1_000_000_000 + ts.nanos
+        if t and not self.min_ns <= t <= self.max_ns:
+            self._bad_time(f"transform message at log_time {log_time}", "timestamp", t)
         self.tf_time.append(t if t else log_time)
         self.tf_parent.append(self.tf_frames(tf.parent_frame_id))
         self.tf_child.append(self.tf_frames(tf.child_frame_id))
         tr, rot = tf.translation, tf.rotation
         self.tf_vals.extend((tr.x, tr.y, tr.z, rot.x, rot.y, rot.z, rot.w))
+
+    def check_log_time(self, log_time: int, record: str) -> None:
+        """Raise :class:`InputLimitError` for a message log time outside the limits' range."""
+        if not self.min_ns <= log_time <= self.max_ns:
+            self._bad_time(record, "log_time", log_time)
+
+    def _bad_time(self, record: str, field: str, t: int) -> None:
+        raise InputLimitError(
+            self.path, record, field, f"timestamp {t} ns outside [{self.min_ns}, {self.max_ns}] ns"
+        )
 
     def snapshots(self) -> Snapshots:
         """What was collected of the snapshots, as arrays."""

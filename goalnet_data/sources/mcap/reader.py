@@ -126,7 +126,7 @@ def read_log(
         else:
             roles.setdefault(role, []).append(ch)
             wanted_topics.add(ch.topic)
-    col = Collector()
+    col = Collector(p)
     lane_map: dict[str, Any] | None = None
     lane_topic = ""
     lights: list[tuple[int, str, str]] = []
@@ -150,6 +150,7 @@ def read_log(
                     info = ChannelInfo(channel.topic, name, senc, channel.message_encoding, 0)
                     role = role_of[channel.id] = channel_role(info, objects_topic)[0]
                 t = int(message.log_time)
+                col.check_log_time(t, f"message {n} on {channel.topic}")
                 if role == Role.OBJECTS:
                     if not _inside(t, win.objects):
                         continue

@@ -25,6 +25,7 @@ import numpy as np
 
 from goalnet_data.errors import GoalnetError
 from goalnet_data.pipeline.source import SourceScene, default_targets
+from goalnet_data.scene.screen import screen_tracks
 from goalnet_data.shards.io import sha256_file
 from goalnet_data.sources.nuscenes.reader import NuScenesReader
 from goalnet_data.sources.nuscenes.splits import PREDICTION_SPLITS, SCENE_SPLITS
@@ -125,17 +126,24 @@ class NuScenesSource:
     def load(self, key: str) -> SourceScene:
         """One scene with its rows: the split's tokens, or every dynamic vehicle."""
         ns = self._reader.load_scene(key)
-        scene = ns.scene
+        screened = screen_tracks(ns.scene.tracks, bad_quaternion=ns.bad_quaternion)
+        scene = dataclasses.replace(ns.scene, tracks=screened.tracks)
+        report: dict[str, Any] | None = None
+        if screened.dropped_ids:
+            report = screened.report()
+            n = len(screened.dropped_ids)
+            log.warning("scene %s: dropped %d non-physical agent(s): %s", key, n, screened.dropped)
         if self._pairs is not None:
             wanted = self._pairs.get(ns.info.name, set())
             agent_of = {tok: a for a, tok in enumerate(scene.tracks.ids.tolist())}
             targets = np.zeros((scene.tracks.num_frames, scene.tracks.num_agents), dtype=bool)
             for inst, sample in wanted:
-                targets[ns.frame_of_sample(sample), agent_of[inst]] = True
+                if inst in agent_of:  # a dropped agent's rows are counted in the report
+                    targets[ns.frame_of_sample(sample), agent_of[inst]] = True
             targets &= scene.tracks.valid.T
         else:
             targets = default_targets(scene)
-        return SourceScene(scene, ns.sample_tokens, targets, self.split or "all")
+        return SourceScene(scene, ns.sample_tokens, targets, self.split or "all", report)
 
 
 def source_from_args(args: argparse.Namespace) -> NuScenesSource:

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
 from goalnet_data.scene import AgentCategory, AgentTracks, Scene, category_from_nuscenes
+from goalnet_data.scene.screen import quaternion_flags
 from goalnet_data.sources.nuscenes.ego import EgoKeyframes, load_ego_keyframes
 from goalnet_data.sources.nuscenes.jsonstream import DEFAULT_CHUNK_CHARS
 from goalnet_data.sources.nuscenes.map_expansion import DEFAULT_RESOLUTION_M, MapData, load_map_cached, map_path
@@ -127,12 +128,15 @@ class NuScenesScene:
         info: :class:`SceneInfo` (token, name, map name, ...).
         sample_tokens: (T,) frame index -> sample token.
         has_ego: whether the last agent is the ego.
+        bad_quaternion: (A,) bool, agents with a rotation that is not a unit quaternion (for
+            :func:`goalnet_data.scene.screen.screen_tracks`); None: not checked.
     """
 
     scene: Scene
     info: SceneInfo
     sample_tokens: tuple[str, ...]
     has_ego: bool
+    bad_quaternion: NDArray[np.bool_] | None = None
 
     def frame_of_sample(self, sample_token: str) -> int:
         """The frame index of a sample token.
@@ -222,7 +226,13 @@ def build_scene(tables: SceneTables, map_data: MapData) -> NuScenesScene:
         stop_lines=map_data.stop_lines,
         traffic_lights=map_data.traffic_lights,
     )
-    return NuScenesScene(scene=scene, info=tables.info, sample_tokens=tables.sample_tokens, has_ego=has_ego)
+    bad_q = quaternion_flags(tables.rotation, g, n)
+    if tables.ego_valid is not None:
+        ego_q = tables.ego_rotation[tables.ego_valid]
+        bad_q[a] = quaternion_flags(ego_q, np.zeros(len(ego_q), np.int64), 1)[0]
+    return NuScenesScene(
+        scene=scene, info=tables.info, sample_tokens=tables.sample_tokens, has_ego=has_ego, bad_quaternion=bad_q
+    )
 
 
 class NuScenesReader:
