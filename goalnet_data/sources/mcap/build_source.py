@@ -27,6 +27,7 @@ from typing import Any
 from goalnet_data.errors import SourceFormatError
 from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.scene import Scene
+from goalnet_data.scene.screen import screen_tracks
 from goalnet_data.shards.io import sha256_file
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.lanemap import locate_nuscenes_map, resolve_map
@@ -284,8 +285,10 @@ class McapSource:
             cfg.map_root,
             contents.skipped,
         )
-        scene = Scene(key, smap.map_name, result.tracks, smap.lanes, smap.stop_lines, smap.traffic_lights)
-        sample_ids = tuple(f"{entry.name}@{int(t)}" for t in result.tracks.timestamps_us)
+        screened = screen_tracks(result.tracks, bad_quaternion=result.bad_quaternion)
+        tracks = screened.tracks
+        scene = Scene(key, smap.map_name, tracks, smap.lanes, smap.stop_lines, smap.traffic_lights)
+        sample_ids = tuple(f"{entry.name}@{int(t)}" for t in tracks.timestamps_us)
         targets = default_targets(scene, cfg.include_parked) & sample_frames[:, None]
         report = {
             "log": entry.name,
@@ -298,12 +301,13 @@ class McapSource:
             "messages": contents.counters,
             "tracks": result.report,
             "map": smap.report,
-            "agents": result.tracks.num_agents,
+            "agents": tracks.num_agents,
+            **screened.report(),
             "target_rows": int(targets.sum()),
         }
         logger.info(
             "%s: %d frames, %d agents, %d target rows, %d id collision snapshots",
-            key, result.tracks.num_frames, result.tracks.num_agents, int(targets.sum()),
+            key, tracks.num_frames, tracks.num_agents, int(targets.sum()),
             result.report["id_collisions"]["snapshots_with_collisions"],
         )  # fmt: skip
         return SourceScene(scene, sample_ids, targets, cfg.split, report)

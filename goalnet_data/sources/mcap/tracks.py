@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.scene.categories import AgentCategory, category_from_nuscenes
+from goalnet_data.scene.screen import quaternion_flags
 from goalnet_data.scene.tracks import AgentTracks
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.collect import Snapshots, Transforms
@@ -106,11 +107,14 @@ class TrackResult:
         tracks: the tracks on the selected frames (the ego last, if any).
         snapshot_times_us: (S,) distinct snapshot times, ascending.
         report: JSON-ready counts (snapshots, frames, collisions, unresolved frames, ...).
+        bad_quaternion: (A,) bool, agents with a cube orientation that is not a unit quaternion at a frame
+            (for :func:`goalnet_data.scene.screen.screen_tracks`); None: not checked.
     """
 
     tracks: AgentTracks
     snapshot_times_us: IntArray
     report: dict[str, Any]
+    bad_quaternion: NDArray[np.bool_] | None = None
 
 
 def select_frames(times_us: IntArray, step_us: int, tolerance_us: int) -> NDArray[np.bool_]:
@@ -380,7 +384,8 @@ def build_tracks(
         core &= frame_times >= lo
     if hi is not None:
         core &= frame_times < hi
-    return TrackResult(tracks, snap_times, report), core
+    bad_q = quaternion_flags(snap.pose[rows, 3:], ai, n)
+    return TrackResult(tracks, snap_times, report, bad_q), core
 
 
 def _unique(names: list[str]) -> list[str]:
