@@ -23,13 +23,13 @@ class InputLimits:
     """Bounds per input (a map, a log, a table record).
 
     Attributes:
-        max_lane_length_m: one lane or lane connector (nuScenes: < 300 m; MCAP lane maps: < 1 km).
-        max_map_lane_length_m: all lanes of one map together (nuScenes boston-seaport: about 150 km).
-        max_lane_points: centerline points of one lane as stored or after discretization (< 2,000 real).
-        max_map_points: centerline points of one map after discretization (boston at 0.25 m: about 0.7 M).
+        max_lane_length_m: one lane or lane connector (nuScenes-mini: longest 269 m).
+        max_map_lane_length_m: all lanes of one map together (nuScenes boston-seaport: 35 km).
+        max_lane_points: centerline points of one lane as stored or after discretization (real: < 1,100).
+        max_map_points: centerline points of one map after discretization (boston at 0.25 m: 0.14 M).
         max_coordinate_m: |x|, |y| of any map or agent coordinate in the world frame (nuScenes < 3,000 m;
             UTM northings < 1e7 m).
-        max_map_extent_m: width and height of a map's lane bounding box (nuScenes < 4 km).
+        max_map_extent_m: width and height of a map's lane bounding box (nuScenes < 2 km).
         max_json_depth: nesting depth of a JSON document (nuScenes tables 3, map expansion 4, lane maps 5).
         max_record_bytes: one MCAP record, compressed chunk or JSON message (real chunks: a few MiB).
         max_chunk_uncompressed_bytes: one MCAP chunk after decompression (real: < 64 MiB).

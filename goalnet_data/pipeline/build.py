@@ -37,6 +37,7 @@ from goalnet_data.errors import GoalnetError
 from goalnet_data.features import compute_features
 from goalnet_data.goals import GoalStats
 from goalnet_data.pipeline.config import PipelineConfig
+from goalnet_data.pipeline.physical import check_rows, dropped_counts
 from goalnet_data.pipeline.progress import Progress
 from goalnet_data.pipeline.rows import concat, feature_rows
 from goalnet_data.pipeline.source import SceneSource, SourceScene
@@ -91,10 +92,12 @@ def scene_table(source_scene: SourceScene, pipeline: PipelineConfig) -> tuple[pa
         ids = [source_scene.sample_ids[i] for i in fr.tolist()]
         batches.append(feature_rows(scene, f, ids, source_scene.split, scene.tracks.parked[ag, fr]))
     table = concat(batches)
+    check_rows(table)  # only physical values reach a shard: PhysicalValueError skips and records the scene
     stats = BuildStats(
         truncated_actors=goal_stats.truncated_actors,
         cycle_stops=goal_stats.cycle_stops,
         duplicates_removed=goal_stats.duplicates_removed,
+        **dropped_counts(source_scene.report),
     )
     stats.add_rows(table)
     return table, stats

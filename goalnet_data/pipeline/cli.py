@@ -105,6 +105,8 @@ def _build(args: argparse.Namespace) -> int:
         f"following a goal {100 * st.get('followed_goal_share', 0):.1f}%"
     )
     print(f"  eligible    train {st.get('train_eligible_samples', 0)}, eval {st.get('eval_eligible_samples', 0)}")
+    if any(st.get("agents_dropped", {}).values()):
+        print(f"  dropped     non-physical agents by reason: {st['agents_dropped']}")
     if result.resumed_shards:
         print(f"  resumed     {result.resumed_shards} shard(s) kept from an unfinished build")
     if result.skipped:

@@ -28,6 +28,10 @@ class BuildStats:
     truncated_actors: int = 0
     cycle_stops: int = 0
     duplicates_removed: int = 0
+    agents_dropped_bad_quaternion: int = 0
+    agents_dropped_position_out_of_range: int = 0
+    agents_dropped_size_out_of_range: int = 0
+    agents_dropped_speed_out_of_range: int = 0
 
     def add_rows(self, table: pa.Table | pa.RecordBatch) -> None:
         """Count rows of a batch with the shard schema."""
@@ -82,5 +86,10 @@ class BuildStats:
             "goal_paths_truncated_actors": self.truncated_actors,
             "goal_cycle_stops": self.cycle_stops,
             "goal_duplicates_removed": self.duplicates_removed,
+            "agents_dropped": {
+                f.name.removeprefix("agents_dropped_"): getattr(self, f.name)
+                for f in dataclasses.fields(self)
+                if f.name.startswith("agents_dropped_")
+            },
             "counters": self.to_dict(),
         }

@@ -161,9 +161,11 @@ def _malformed(path: Path, index: int, offset: int, problem: str) -> SourceForma
     return SourceFormatError(str(path), f"#{index}", "-", f"malformed JSON at character {offset}: {problem}")
 
 
-def _too_deep(path: Path, record: str, depth: int | None = None) -> InputLimitError:
+def _too_deep(
+    path: Path, record: str, depth: int | None = None, limit: int = DEFAULT_LIMITS.max_json_depth
+) -> InputLimitError:
     got = "deeper than the decoder's recursion limit" if depth is None else f"{depth} levels deep"
-    return InputLimitError(str(path), record, "-", f"JSON nesting {got} (limit {DEFAULT_LIMITS.max_json_depth})")
+    return InputLimitError(str(path), record, "-", f"JSON nesting {got} (limit {limit})")
 
 
 def load_json(path: str | Path, max_depth: int = DEFAULT_LIMITS.max_json_depth) -> Any:
@@ -178,10 +180,10 @@ def load_json(path: str | Path, max_depth: int = DEFAULT_LIMITS.max_json_depth) 
             text = handle.read()
         depth = json_depth(text)
         if depth > max_depth:
-            raise _too_deep(path, "-", depth)
+            raise _too_deep(path, "-", depth, max_depth)
         return json.loads(text)
     except RecursionError:
-        raise _too_deep(path, "-") from None
+        raise _too_deep(path, "-", None, max_depth) from None
     except OSError as exc:
         raise SourceFormatError(str(path), "-", "-", f"cannot open: {exc.strerror or exc}") from exc
     except json.JSONDecodeError as exc:

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import MapError, SourceFormatError
 from goalnet_data.geometry.arcline import SHAPES, ArclinePath, lane_centerline, num_points
 from goalnet_data.geometry.polygon import distance_to_polygon, points_in_polygon
 from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most, short
@@ -313,6 +313,7 @@ def load_map(
     Raises:
         SourceFormatError: unknown map or bad content.
         InputLimitError: (a SourceFormatError) the map asks for more than ``limits`` allow.
+        MapError: the map has lanes but none with two distinct centerline points.
         ValueError: ``resolution_m`` is not > 0.
     """
     if not resolution_m > 0:
@@ -354,6 +355,8 @@ def load_map(
         inter: bool | None = True if is_connector else _lane_in_intersection(centerlines[tok], intersections)
         specs.append(LaneSpec(tok, centerlines[tok], mp.outgoing(tok), inter, lane_types[tok]))
     graph = LaneGraph.from_specs(specs)
+    if specs and len(graph) == 0:
+        raise MapError(f"{path}: record -: field arcline_path_3: no lane with two or more distinct centerline points")
     stop_lines, light_lines = _stop_lines(mp)
     lights = _traffic_lights(mp, light_lines, connector_tokens, centerlines, set(graph.lane_ids))
     rep = graph.repairs
