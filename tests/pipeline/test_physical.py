@@ -1,0 +1,105 @@
+"""The shard row check refuses non-physical values and passes clean rows untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from goalnet_data.errors import PhysicalValueError
+from goalnet_data.pipeline.build import scene_table
+from goalnet_data.pipeline.config import PipelineConfig
+from goalnet_data.pipeline.physical import check_rows
+from goalnet_data.pipeline.source import SourceScene, default_targets
+from goalnet_data.testing import toy_scene
+
+
+@pytest.fixture(scope="module")
+def table() -> pa.Table:
+    scene = toy_scene(num_agents=6, num_frames=20)
+    ids = tuple(f"s@{t}" for t in scene.tracks.timestamps_us)
+    t, _ = scene_table(SourceScene(scene, ids, default_targets(scene), "train"), PipelineConfig())
+    assert t.num_rows > 10
+    return t
+
+
+def _with(table: pa.Table, name: str, row: int, value: float) -> pa.Table:
+    col = table.column(name).combine_chunks()
+    if pa.types.is_fixed_size_list(col.type):
+        shape = []
+        t = col.type
+        while pa.types.is_fixed_size_list(t):
+            shape.append(t.list_size)
+            t = t.value_type
+        flat = col
+        for _ in shape:
+            flat = flat.flatten()
+        v = np.asarray(flat.to_numpy()).reshape(len(col), -1).copy()
+        v[row, 0] = value
+        out: pa.Array = pa.array(v.reshape(-1), type=t)
+        for n in reversed(shape):
+            out = pa.FixedSizeListArray.from_arrays(out, n)
+    else:
+        v = np.asarray(col.to_numpy()).copy()
+        v[row] = value
+        out = pa.array(v, type=col.type)
+    return table.set_column(table.schema.get_field_index(name), table.schema.field(name), out)
+
+
+def test_clean_rows_pass(table: pa.Table) -> None:
+    check_rows(table)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "match"),
+    [
+        ("length_m", np.inf, "not a finite number"),
+        ("length_m", 1e30, r"outside \(0, 30\]"),
+        ("width_m", 0.0, r"outside \(0, 30\]"),
+        ("length_m", -4.0, r"outside \(0, 30\]"),
+        ("length_m", 31.0, r"outside \(0, 30\]"),
+        ("speed_mps", 2e15, r"outside \[0, 100\]"),
+        ("speed_mps", np.nan, "not a finite number"),
+        ("world_from_actor", np.nan, "not a finite number"),
+        ("history_xy", -np.inf, "not a finite number"),
+    ],
+)
+def test_non_physical_values_are_refused_naming_the_row(table: pa.Table, name: str, value: float, match: str) -> None:
+    bad = _with(table, name, 3, value)
+    with pytest.raises(PhysicalValueError, match=match) as info:
+        check_rows(bad)
+    msg = str(info.value)
+    assert f"field {name}" in msg and str(table.column("actor_id")[3].as_py()) in msg
+
+
+def test_inf_is_allowed_only_where_the_schema_says(table: pa.Table) -> None:
+    col = table.column("goal_max_cross_track_m").combine_chunks()
+    values = np.asarray(col.values.to_numpy()).copy()
+    assert len(values)
+    values[0] = np.inf
+    ok = table.set_column(
+        table.schema.get_field_index("goal_max_cross_track_m"),
+        table.schema.field("goal_max_cross_track_m"),
+        pa.ListArray.from_arrays(col.offsets, pa.array(values, type=pa.float32())),
+    )
+    check_rows(ok)
+    values[0] = np.nan
+    bad = ok.set_column(
+        ok.schema.get_field_index("goal_max_cross_track_m"),
+        ok.schema.field("goal_max_cross_track_m"),
+        pa.ListArray.from_arrays(col.offsets, pa.array(values, type=pa.float32())),
+    )
+    with pytest.raises(PhysicalValueError, match="goal_max_cross_track_m"):
+        check_rows(bad)
+
+
+def test_neighbour_sizes_are_checked_only_in_valid_slots(table: pa.Table) -> None:
+    valid = np.asarray(table.column("neighbors_valid").combine_chunks().flatten().to_numpy(zero_copy_only=False))
+    valid = valid.reshape(table.num_rows, -1)
+    row = int(np.argmax(valid[:, 0]))
+    assert valid[row, 0]
+    with pytest.raises(PhysicalValueError, match="neighbors_size"):
+        check_rows(_with(table, "neighbors_size", row, 1e6))
+    empty = int(np.argmin(valid[:, 0])) if not valid[:, 0].all() else None
+    if empty is not None:  # an empty slot holds 0 by convention: not a size
+        check_rows(_with(table, "neighbors_size", empty, 0.0))
