@@ -20,7 +20,14 @@ class SourceFormatError(GoalnetError):
         self.record = record
         self.field = field
         self.problem = problem
-        super().__init__(f"{path}: record {record}: field {field}: {problem}")
+        parts = (_one_line(path, 4096), _one_line(record, 200), _one_line(field, 200), _one_line(problem, 4000))
+        super().__init__("{}: record {}: field {}: {}".format(*parts))
+
+
+def _one_line(text: str, limit: int) -> str:
+    """``text`` with line breaks escaped and cut to ``limit`` characters: input-borne names stay on one line."""
+    out = str(text).replace("\r", "\\r").replace("\n", "\\n")
+    return out if len(out) <= limit else out[:limit] + "..."
 
 
 class SchemaVersionError(GoalnetError):

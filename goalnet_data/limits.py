@@ -37,6 +37,7 @@ class InputLimits:
         max_timestamp_us: latest timestamp accepted (2100-01-01; int64 ns holds up to 2262).
         max_agents: agents of one scene or log window (nuScenes scenes < 300, dense logs < 5,000).
         max_frames: frames of one scene or log window (a 30 s window at 2 Hz: 61).
+        max_log_windows: time windows one MCAP log is cut into (``max_scene_s`` each; 2,000 x 30 s = 16.7 h).
         max_size_m: largest box length or width of an agent; sizes must lie in (0, max_size_m] (App. B.1 actors
             are vehicles: the longest nuScenes boxes, articulated buses, are < 20 m).
         max_speed_mps: fastest an agent may move between two observations (motorway traffic < 50 m/s).
@@ -56,6 +57,7 @@ class InputLimits:
     max_timestamp_us: int = 4_102_444_800_000_000
     max_agents: int = 100_000
     max_frames: int = 100_000
+    max_log_windows: int = 2_000
     max_size_m: float = 30.0
     max_speed_mps: float = 100.0
     quaternion_norm_tolerance: float = 0.01

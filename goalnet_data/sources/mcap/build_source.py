@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, check_at_most
 from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.scene import Scene
 from goalnet_data.scene.screen import screen_tracks
@@ -157,6 +158,8 @@ def _windows(probe: LogProbe, config: McapConfig) -> tuple[tuple[int | None, int
         return ((None, None),)
     length = round(config.max_scene_s * 1e9)
     n = math.ceil((end - start + 1) / length)
+    lim = DEFAULT_LIMITS.max_log_windows
+    check_at_most(n, lim, probe.path, f"messages on {config.objects_topic}", "log_time", "time windows of the log")
     return tuple((start + k * length, start + (k + 1) * length) for k in range(n))
 
 
@@ -195,13 +198,14 @@ class McapSource:
             names[f.stem] = f
             probe: LogProbe | None = None
             problem = None
+            windows: tuple[tuple[int | None, int | None], ...] = ((None, None),)
             try:
                 probe = probe_log(f)
                 check_usable(probe, cfg)
+                windows = _windows(probe, cfg)
             except SourceFormatError as exc:
                 errors.append(exc)
                 problem = (exc.path, exc.record, exc.field, exc.problem)
-            windows = _windows(probe, cfg) if probe is not None else ((None, None),)
             entries.append(LogEntry(f.stem, str(f), sha256_file(f), f.stat().st_size, probe, problem, windows))
         if len(errors) == len(entries):
             if len(errors) == 1:

@@ -288,8 +288,15 @@ def probe_log(path: str | Path) -> LogProbe:
             from mcap.reader import SeekingReader
 
             fh.seek(0)
-            library = SeekingReader(fh).get_header().library
+            try:
+                library = SeekingReader(fh, record_size_limit=fh.limits.max_record_bytes).get_header().library
+            except mcap_errors() as exc:
+                raise format_error(p, "header", exc) from exc
             st = summary.statistics
+            lo, hi = fh.limits.min_timestamp_us * 1000, fh.limits.max_timestamp_us * 1000
+            for name in ("message_start_time", "message_end_time"):
+                if not lo <= int(getattr(st, name)) <= hi:
+                    raise InputLimitError(p, "statistics", name, f"{getattr(st, name)} ns outside [{lo}, {hi}]")
             return LogProbe(p, True, chans, metadata, int(st.message_start_time), int(st.message_end_time), library)
         schemas: dict[int, Any] = {}
         channels: dict[int, Any] = {}

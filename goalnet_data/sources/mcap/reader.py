@@ -336,6 +336,8 @@ def objects_time_range(probe: LogProbe, objects_topic: str) -> tuple[int, int]:
         try:
             for _, _, message in _iter_messages(probe.path, fh, probe, {objects_topic}, set(), set(), TimeWindow()):
                 t = int(message.log_time)
+                if not DEFAULT_LIMITS.min_timestamp_us * 1000 <= t <= DEFAULT_LIMITS.max_timestamp_us * 1000:
+                    raise InputLimitError(probe.path, f"message on {objects_topic}", "log_time", f"{t} ns out of range")
                 lo = t if lo is None else min(lo, t)
                 hi = t if hi is None else max(hi, t)
         except mcap_errors() as exc:

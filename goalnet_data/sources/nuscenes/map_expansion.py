@@ -127,7 +127,11 @@ def map_path(dataroot: str | Path, map_name: str) -> Path:
         SourceFormatError: no such map.
     """
     path = Path(dataroot) / EXPANSION_DIR / f"{map_name}.json"
-    if not map_name or "/" in map_name or not path.is_file():
+    try:
+        found = bool(map_name) and "/" not in map_name and "\0" not in map_name and path.is_file()
+    except OSError:  # a name too long for the file system
+        found = False
+    if not found:
         known = ", ".join(available_maps(dataroot)) or "none"
         raise SourceFormatError(
             str(Path(dataroot) / EXPANSION_DIR), map_name, "map_name", f"unknown map (available: {known})"
@@ -335,7 +339,7 @@ def load_map(
             if tok in lane_types:
                 raise rd.error(r, i, "token", "duplicate lane / lane_connector token")
             kind = r.get("lane_type", "CAR") if layer == "lane" else "CAR"
-            if kind not in _LANE_TYPES:
+            if not isinstance(kind, str) or kind not in _LANE_TYPES:
                 raise rd.error(
                     r, i, "lane_type", f"unknown lane type {short(kind)}; expected one of {sorted(_LANE_TYPES)}"
                 )
