@@ -206,7 +206,15 @@ class McapSource:
             except SourceFormatError as exc:
                 errors.append(exc)
                 problem = (exc.path, exc.record, exc.field, exc.problem)
-            entries.append(LogEntry(f.stem, str(f), sha256_file(f), f.stat().st_size, probe, problem, windows))
+            try:
+                digest, size = sha256_file(f), f.stat().st_size
+            except OSError as exc:  # unreadable: recorded like any other unusable log
+                digest, size = "", 0
+                if problem is None:
+                    err = SourceFormatError(str(f), "file", "path", f"cannot read: {exc.strerror or exc}")
+                    errors.append(err)
+                    problem = (err.path, err.record, err.field, err.problem)
+            entries.append(LogEntry(f.stem, str(f), digest, size, probe, problem, windows))
         if len(errors) == len(entries):
             if len(errors) == 1:
                 raise errors[0]

@@ -103,7 +103,7 @@ class NuScenesSource:
     def describe(self) -> dict[str, Any]:
         """Source, version, split, dataroot and the sha256 of every input file."""
         vdir = self.dataroot / self.version
-        files = sorted(vdir.glob("*.json"))
+        files = sorted(p for p in vdir.glob("*.json") if p.is_file())
         maps = sorted({info.map_name for info in self._infos()})
         files += [self.dataroot / "maps" / "expansion" / f"{m}.json" for m in maps]
         pred = self.dataroot / "maps" / "prediction" / "prediction_scenes.json"

@@ -352,6 +352,12 @@ def load_map(
             arclines[tok] = mp.arclines(tok, layer)
             budget.add_lane(tok, arclines[tok])
             centerlines[tok] = lane_centerline(arclines[tok], resolution_m)[:, :2]
+    drawn = [c for c in centerlines.values() if len(c)]
+    if drawn:
+        lo = np.min([c.min(axis=0) for c in drawn], axis=0)
+        hi = np.max([c.max(axis=0) for c in drawn], axis=0)
+        extent = float((hi - lo).max())
+        check_at_most(extent, limits.max_map_extent_m, str(path), "-", "arcline_path_3", "map extent (m)")
     intersections = _intersection_polygons(mp)
     specs: list[LaneSpec] = []
     for tok in lane_tokens + connector_tokens:

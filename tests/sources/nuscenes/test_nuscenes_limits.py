@@ -150,3 +150,13 @@ def test_a_non_physical_agent_is_dropped_and_counted(
     report = manifest["ingest_reports"][tok("scene-0061")]
     assert report["agents_dropped"][reason] == 1 and sum(report["agents_dropped"].values()) == 1
     assert manifest["statistics"]["agents_dropped"][reason] == 1
+
+
+def test_a_map_wider_than_the_extent_limit_is_refused(tmp_path: Path) -> None:
+    hm = make_dataroot(tmp_path / "root")
+    edit_map(hm, lambda d: first_lane_path(d).update(start_pose=[5e6, 0.0, 0.0]))  # 5,000 km from the others
+    with pytest.raises(InputLimitError, match="map extent"):
+        load_map(hm.root, "singapore-onenorth")
+    edit_map(hm, lambda d: first_lane_path(d).update(start_pose=[2e8, 0.0, 0.0]))
+    with pytest.raises(InputLimitError, match=r"\|x\|, \|y\|"):
+        load_map(hm.root, "singapore-onenorth")
