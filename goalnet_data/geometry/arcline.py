@@ -85,6 +85,8 @@ class ArclinePath:
         seg = tuple(float(v) for v in self.segment_length)
         if len(seg) != 3 or not all(math.isfinite(v) and v >= 0 for v in seg):
             raise ValueError(f"arcline path: segment_length must be 3 finite numbers >= 0, got {seg}")
+        if not math.isfinite(sum(seg)):
+            raise ValueError(f"arcline path: total length of {seg} is not finite")
         object.__setattr__(self, "start_pose", pose)
         object.__setattr__(self, "segment_length", seg)
         object.__setattr__(self, "radius", float(self.radius))
@@ -165,8 +167,18 @@ def pose_at(path: ArclinePath, s_m: float) -> Pose:
 
 
 def num_points(length_m: float, resolution_m: float) -> int:
-    """Number of points the devkit's ``discretize`` puts on a path: ``ceil(L / res) + 1``, at least 2."""
-    return int(max(math.ceil(length_m / resolution_m) + 1.5, 2))
+    """Number of points the devkit's ``discretize`` puts on a path: ``ceil(L / res) + 1``, at least 2.
+
+    Callers that discretize untrusted paths check this count against their limits first (the map readers use
+    :class:`goalnet_data.limits.InputLimits`): ``[0, 1e7, 0]`` at 0.25 m is 4e7 points.
+
+    Raises:
+        ValueError: ``length_m / resolution_m`` is not finite.
+    """
+    ratio = length_m / resolution_m
+    if not math.isfinite(ratio):
+        raise ValueError(f"num_points: {length_m} m at {resolution_m} m resolution is not a finite point count")
+    return int(max(math.ceil(ratio) + 1.5, 2))
 
 
 def discretize(path: ArclinePath, resolution_m: float) -> list[Pose]:

@@ -137,3 +137,13 @@ def test_arcline_path_checks_itself(kwargs: dict[str, object], match: str) -> No
                                  "segment_length": (1.0, 1.0, 1.0), **kwargs}  # fmt: skip
     with pytest.raises(ValueError, match=match):
         ArclinePath(**fields)  # type: ignore[arg-type]
+
+
+def test_non_finite_lengths_are_refused_before_any_point_is_made() -> None:
+    from goalnet_data.geometry.arcline import ArclinePath, num_points
+
+    with pytest.raises(ValueError, match="not finite"):
+        ArclinePath((0.0, 0.0, 0.0), "LSL", 10.0, (1e308, 1e308, 1e308))
+    with pytest.raises(ValueError, match="finite point count"):
+        num_points(1e308, 1e-10)
+    assert num_points(1e7, 0.25) == 40_000_001  # what a reader must bound before it allocates
