@@ -22,6 +22,7 @@ restarted after a hang or a death. A longer run than CI's, with counts per outco
 from __future__ import annotations
 
 import argparse
+import copy
 import hashlib
 import json
 import os
@@ -292,7 +293,7 @@ class McapCases:
             _, boxes = rng.choice(snaps)
             box = rng.choice(boxes)
             field = rng.choice(("x", "y", "yaw", "length", "width", "timestamp_ns", "category", "id"))
-            value = rng.choice(HOSTILE)
+            value = copy.deepcopy(rng.choice(HOSTILE))
             typed = {"timestamp_ns": int, "category": str, "id": str}.get(field, float)
             try:
                 setattr(box, field, typed(value) if not isinstance(value, (list, dict, type(None))) else typed())

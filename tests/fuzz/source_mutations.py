@@ -6,6 +6,7 @@ failing case can be replayed from ``(fuzzer, seed, case)`` alone.
 
 from __future__ import annotations
 
+import copy
 import json
 import random
 import struct
@@ -55,7 +56,7 @@ def mutate_json(rng: random.Random, doc: Any) -> tuple[Any, str]:
     """One structural mutation of a decoded JSON document (mutates ``doc`` in place and returns it)."""
     slot = _pick_slot(rng, doc)
     if slot is None:
-        return rng.choice(HOSTILE), "replace root"
+        return copy.deepcopy(rng.choice(HOSTILE)), "replace root"
     parent, key = slot
     op = rng.choice(("set", "set", "set", "number", "delete", "duplicate", "swap", "wrap"))
     old = parent[key]
@@ -73,7 +74,7 @@ def mutate_json(rng: random.Random, doc: Any) -> tuple[Any, str]:
         parent[key] = [old]
     else:
         op = "set"
-        parent[key] = rng.choice(HOSTILE)
+        parent[key] = copy.deepcopy(rng.choice(HOSTILE))  # a copy: later edits must not reach the constant
     return doc, f"{op} {key!r}"
 
 
