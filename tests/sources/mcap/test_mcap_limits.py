@@ -135,3 +135,45 @@ def test_a_truncated_log_is_still_a_format_error(tmp_path: Path) -> None:
     log.write_bytes(log.read_bytes()[:300])
     with pytest.raises(SourceFormatError):
         read_log(log)
+
+
+_CHILD = """
+import json, resource, sys
+from goalnet_data.pipeline.build import build_dataset
+from goalnet_data.pipeline.config import PipelineConfig
+from goalnet_data.sources.mcap.build_source import McapSource
+r = build_dataset(McapSource.from_inputs(sys.argv[2:]), sys.argv[1], PipelineConfig())
+print(json.dumps({"rows": r.rows, "skipped": len(r.skipped),
+                  "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}))
+"""
+
+
+def _peak(out: Path, inputs: list[Path]) -> dict[str, int]:
+    import subprocess
+
+    repo = Path(__file__).resolve().parents[3]
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(out), *map(str, inputs)],
+        capture_output=True, text=True, timeout=600, cwd=repo, env={"PYTHONPATH": str(repo), "PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res: dict[str, int] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return res
+
+
+@pytest.mark.slow
+def test_a_poisoned_log_keeps_peak_rss_within_1_5x_of_the_clean_build(tmp_path: Path) -> None:
+    goods = [good_log(tmp_path / f"good{i}.mcap") for i in range(2)]
+    clean = _peak(tmp_path / "clean", goods)
+    poisons = []
+    for k, length in enumerate((2**40,)):
+        p = good_log(tmp_path / f"len{k}.mcap", chunked=False, summary=False)
+        with_length(p, MESSAGE, length)
+        poisons.append(p)
+    lanes = copy.deepcopy(straight_lanes())
+    lanes["lanes"].append({"id": "far", "centerline": [[0.0, 0.0], [1e5, 1e5]], "successors": []})
+    poisons.append(good_log(tmp_path / "diagonal.mcap", lanes))
+    for p in poisons:
+        got = _peak(tmp_path / p.stem, [*goods, p])
+        assert got["rows"] == clean["rows"] and got["skipped"] == 1
+        assert got["rss"] <= 1.5 * clean["rss"], (p.stem, got, clean)
