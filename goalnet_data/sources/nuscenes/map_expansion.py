@@ -268,6 +268,9 @@ class _MapParser:
             check_at_most(abs(x), lim, str(self.path), token, f"{where}.start_pose", "|x|, |y| (m)")
         if any(x < 0 for x in values["segment_length"]):
             raise err("segment_length", f"negative length in {values['segment_length']!r}")
+        total = sum(values["segment_length"])  # parts are finite, their sum may overflow: bound it here
+        lim = self.limits.max_lane_length_m
+        check_at_most(total, lim, str(self.path), token, f"{where}.segment_length", "lane length (m)")
         shape = rec.get("shape")
         if shape not in SHAPES:
             raise err("shape", f"expected one of {SHAPES}, got {short(shape)}")
