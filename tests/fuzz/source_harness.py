@@ -9,8 +9,8 @@ skipped and recorded), and compares every scene with the clean run. Outcomes:
   the others equal), ``changed`` (the mutated input built other rows, all of which passed the row check: e.g. a
   flipped digit in a position), ``error`` (the source refused the input with a one-line typed error);
 - failures: ``traceback`` (an untyped exception), ``multiline`` (a message over several lines), ``neighbour_lost``
-  (the good MCAP log did not build exactly as before), ``memory`` (MemoryError under the cap, or the worker died),
-  ``hang`` (no answer within the per-case timeout).
+  (the good MCAP log, or the nuScenes scene on the other map when a map is mutated, did not build as before),
+  ``memory`` (MemoryError under the cap, or the worker died), ``hang`` (no answer within the per-case timeout).
 
 The worker runs under ``resource.setrlimit(RLIMIT_AS)`` (its size after start-up plus :data:`MEMORY_CAP`) and is
 restarted after a hang or a death. A longer run than CI's, with counts per outcome::
@@ -194,9 +194,31 @@ class NuScenesCases:
         self.shutil = shutil
         self.clean = work / "clean"
         self.hm = make_dataroot(self.clean)
+        self._second_map(self.hm)
         self.case_root = work / "case"
         self.scenes = _Scenes()
         self.ref = self.scenes.results(self._source(self.clean))
+        assert len(self.ref) == 2 and all(kind == "rows" for kind, _ in self.ref.values()), self.ref
+
+    MAP = "singapore-onenorth"
+    NEIGHBOUR_MAP = "singapore-queenstown"
+
+    def _second_map(self, hm: Any) -> None:
+        """Put the second scene on its own map (a copy), so that a map mutation has a neighbour to spare."""
+        from nuscenes_handmade import tok
+
+        logs = hm.read("log")
+        logs.append({**logs[0], "token": tok("log2"), "logfile": "n015-test2", "location": self.NEIGHBOUR_MAP})
+        hm.write("log", logs)
+        maps = hm.read("map")
+        maps[0]["log_tokens"].append(tok("log2"))
+        hm.write("map", maps)
+        scenes = hm.read("scene")
+        scenes[1]["log_token"] = tok("log2")
+        self.neighbour = scenes[1]["token"]
+        hm.write("scene", scenes)
+        expansion = hm.root / "maps" / "expansion"
+        (expansion / f"{self.NEIGHBOUR_MAP}.json").write_bytes((expansion / f"{self.MAP}.json").read_bytes())
 
     def _source(self, root: Path) -> Any:
         from goalnet_data.sources.nuscenes.build_source import NuScenesSource
@@ -213,8 +235,9 @@ class NuScenesCases:
         if self.case_root.exists():
             self.shutil.rmtree(self.case_root)
         self.shutil.copytree(self.clean, self.case_root)
-        if rng.random() < 0.4:
-            target = self.case_root / "maps" / "expansion" / "singapore-onenorth.json"
+        on_map = rng.random() < 0.4
+        if on_map:
+            target = self.case_root / "maps" / "expansion" / f"{self.MAP}.json"
         else:
             target = self.case_root / "v1.0-mini" / f"{rng.choice(self.TABLES)}.json"
         if rng.random() < 0.8:
@@ -234,7 +257,7 @@ class NuScenesCases:
         except (GoalnetError, ValueError) as exc:
             outcome, detail = _one_line(exc)
             return {"outcome": outcome, "detail": detail, "mutation": what}
-        return {**_classify(got, self.ref, set()), "mutation": what}
+        return {**_classify(got, self.ref, {self.neighbour} if on_map else set()), "mutation": what}
 
 
 class McapCases:
