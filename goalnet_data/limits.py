@@ -35,8 +35,9 @@ class InputLimits:
         max_chunk_uncompressed_bytes: one MCAP chunk after decompression (real: < 64 MiB).
         min_timestamp_us: earliest timestamp accepted (1970-01-01).
         max_timestamp_us: latest timestamp accepted (2100-01-01; int64 ns holds up to 2262).
-        max_agents: agents of one scene or log window (nuScenes scenes < 300, dense logs < 5,000).
-        max_frames: frames of one scene or log window (a 30 s window at 2 Hz: 61).
+        max_agents: agents of one scene or log window (nuScenes-mini: < 300; the dense real logs: < 300).
+        max_frames: frames of one scene or log window (nuScenes: 41; a 30 s MCAP window and its context: 85).
+        max_track_cells: agents x frames of one scene (the track arrays are allocated dense; nuScenes: < 12,000).
         max_log_windows: time windows one MCAP log is cut into (``max_scene_s`` each; 2,000 x 30 s = 16.7 h).
         max_size_m: largest box length or width of an agent; sizes must lie in (0, max_size_m] (App. B.1 actors
             are vehicles: the longest nuScenes boxes, articulated buses, are < 20 m).
@@ -57,6 +58,7 @@ class InputLimits:
     max_timestamp_us: int = 4_102_444_800_000_000
     max_agents: int = 100_000
     max_frames: int = 100_000
+    max_track_cells: int = 20_000_000
     max_log_windows: int = 2_000
     max_size_m: float = 30.0
     max_speed_mps: float = 100.0
@@ -127,3 +129,10 @@ _SHORT.maxlong = 40
 def short(value: Any) -> str:
     """A bounded, one-line ``repr`` of a bad value for an error message (deep or huge values are cut)."""
     return _SHORT.repr(value).replace("\n", " ")
+
+
+def check_track_size(agents: int, frames: int, limits: InputLimits, path: str, record: str) -> None:
+    """Raise :class:`InputLimitError` before dense (agents, frames) track arrays too large for the limits are made."""
+    check_at_most(agents, limits.max_agents, path, record, "agents", "agents in one scene")
+    check_at_most(frames, limits.max_frames, path, record, "frames", "frames in one scene")
+    check_at_most(agents * frames, limits.max_track_cells, path, record, "agents x frames", "track cells")

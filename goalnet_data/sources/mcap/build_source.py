@@ -287,7 +287,7 @@ class McapSource:
                 f"{contents.counters.get('snapshots', 0)} snapshot(s) on {cfg.objects_topic} but no entity with a cube",
             )  # fmt: skip
         core_us = (None if lo is None else lo // 1000, None if hi is None else hi // 1000)
-        result, sample_frames = build_tracks(contents.snapshots, contents.transforms, cfg.tracks, core_us)
+        result, sample_frames = build_tracks(contents.snapshots, contents.transforms, cfg.tracks, core_us, entry.path)
         smap = resolve_map(
             entry.path,
             contents.lane_map,

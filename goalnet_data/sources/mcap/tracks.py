@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from goalnet_data.limits import DEFAULT_LIMITS, check_track_size
 from goalnet_data.scene.categories import AgentCategory, category_from_nuscenes
 from goalnet_data.scene.screen import quaternion_flags
 from goalnet_data.scene.tracks import AgentTracks
@@ -234,6 +235,7 @@ def build_tracks(
     transforms: Transforms,
     cfg: TrackConfig,
     core_us: tuple[int | None, int | None] = (None, None),
+    path: str = "",
 ) -> tuple[TrackResult, NDArray[np.bool_]]:
     """Tracks on the selected frames of ``snap`` (see the module docstring).
 
@@ -242,6 +244,7 @@ def build_tracks(
         transforms: ``/tf`` transforms (entity frames and the ego).
         cfg: :class:`TrackConfig`.
         core_us: [start, end) of the frames that get samples (a window's core); None: unbounded.
+        path: the log, for error messages.
 
     Returns:
         ``(result, sample_frames)``: :class:`TrackResult` and (T,) bool, the frames inside ``core_us``.
@@ -333,6 +336,7 @@ def build_tracks(
     t = len(frame_times)
     report["frames"] = t
     report["tracks_without_frames"] = len(names) - a
+    check_track_size(a + 1, t, DEFAULT_LIMITS, path, "tracked objects")  # before the dense (A, T) arrays
     ego = _ego(tree, frame_times, cfg)
     n = a + (1 if ego is not None else 0)
     shape = (n, t)

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, check_track_size
 from goalnet_data.scene import AgentCategory, AgentTracks, Scene, category_from_nuscenes
 from goalnet_data.scene.screen import quaternion_flags
 from goalnet_data.sources.nuscenes.ego import EgoKeyframes, load_ego_keyframes
@@ -186,6 +187,7 @@ def build_scene(tables: SceneTables, map_data: MapData) -> NuScenesScene:
     a = len(tables.instance_tokens)
     has_ego = tables.ego_valid is not None
     n = a + int(has_ego)
+    check_track_size(n, t, DEFAULT_LIMITS, str(Path(tables.dataroot)), f"scene {tables.info.name}")
     fields = {k: np.zeros((n, t), dtype=np.float64) for k in ("x", "y", "yaw", "length", "width")}
     valid = np.zeros((n, t), dtype=bool)
     parked = np.zeros((n, t), dtype=bool)

@@ -177,3 +177,16 @@ def test_a_poisoned_log_keeps_peak_rss_within_1_5x_of_the_clean_build(tmp_path: 
         got = _peak(tmp_path / p.stem, [*goods, p])
         assert got["rows"] == clean["rows"] and got["skipped"] == 1
         assert got["rss"] <= 1.5 * clean["rss"], (p.stem, got, clean)
+
+
+def test_a_log_too_large_for_dense_tracks_is_skipped(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from goalnet_data.limits import InputLimits
+    from goalnet_data.sources.mcap import tracks
+
+    monkeypatch.setattr(tracks, "DEFAULT_LIMITS", InputLimits(max_track_cells=30))
+    small = write_log(tmp_path / "small.mcap", Log(snapshots=moving_cars(5), lane_map=straight_lanes()))  # 3 x 5
+    big = good_log(tmp_path / "big.mcap")  # 3 x 12
+    result = build_dataset(McapSource.from_inputs([small, big]), tmp_path / "out", PIPE)
+    assert [s["input"] for s in result.skipped] == ["big"]
+    assert "InputLimitError" in result.skipped[0]["reason"] and str(big) in result.skipped[0]["reason"]
+    assert result.rows > 0

@@ -160,3 +160,17 @@ def test_a_map_wider_than_the_extent_limit_is_refused(tmp_path: Path) -> None:
     edit_map(hm, lambda d: first_lane_path(d).update(start_pose=[2e8, 0.0, 0.0]))
     with pytest.raises(InputLimitError, match=r"\|x\|, \|y\|"):
         load_map(hm.root, "singapore-onenorth")
+
+
+def test_a_scene_too_large_for_dense_tracks_is_refused_before_allocating(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from goalnet_data.limits import InputLimits
+    from goalnet_data.sources.nuscenes import reader
+
+    hm = make_dataroot(tmp_path / "root")
+    monkeypatch.setattr(reader, "DEFAULT_LIMITS", InputLimits(max_track_cells=10))  # scene-0061: 3 agents x 6
+    result = build(hm, tmp_path / "out")
+    assert [s["reason"].split(":")[0] for s in result.skipped] == ["InputLimitError"]
+    assert "scene-0061" in result.skipped[0]["reason"] and "track cells 18" in result.skipped[0]["reason"]
+    assert result.rows > 0  # scene-0103 (2 x 3) still builds
