@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import InputLimitError, SourceFormatError
 from goalnet_data.limits import DEFAULT_LIMITS, check_at_most
 from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.scene import Scene
@@ -93,6 +93,7 @@ class LogEntry:
         probe: its channels and metadata (None when it could not be read).
         problem: why it cannot be built ("" when it can); the error is raised again on load.
         windows: ``(start_ns, end_ns)`` cores; one ``(None, None)`` for a log that is one scene.
+        over_limit: the problem is an :class:`~goalnet_data.errors.InputLimitError` (raised as one again).
     """
 
     name: str
@@ -102,6 +103,7 @@ class LogEntry:
     probe: LogProbe | None
     problem: tuple[str, str, str, str] | None
     windows: tuple[tuple[int | None, int | None], ...]
+    over_limit: bool = False
 
 
 def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
@@ -214,7 +216,8 @@ class McapSource:
                     err = SourceFormatError(str(f), "file", "path", f"cannot read: {exc.strerror or exc}")
                     errors.append(err)
                     problem = (err.path, err.record, err.field, err.problem)
-            entries.append(LogEntry(f.stem, str(f), digest, size, probe, problem, windows))
+            over = bool(errors) and problem is not None and isinstance(errors[-1], InputLimitError)
+            entries.append(LogEntry(f.stem, str(f), digest, size, probe, problem, windows, over))
         if len(errors) == len(entries):
             if len(errors) == 1:
                 raise errors[0]
@@ -269,7 +272,8 @@ class McapSource:
         i, k = self._keys[key]
         entry = self.entries[i]
         if entry.problem is not None or entry.probe is None:
-            raise SourceFormatError(*(entry.problem or (entry.path, "log", "file", "unreadable")))
+            problem = entry.problem or (entry.path, "log", "file", "unreadable")
+            raise (InputLimitError if entry.over_limit else SourceFormatError)(*problem)
         cfg = self.config
         core = entry.windows[k]
         lo, hi = core

@@ -76,7 +76,7 @@ def test_a_record_length_past_the_file_is_refused_before_reading(
     with_length(bad, opcode, length)
     _, skipped = build_pair(tmp_path, bad)
     reason = skipped[0]["reason"]
-    assert "\n" not in reason and str(bad) in reason
+    assert "\n" not in reason and str(bad) in reason and reason.startswith("InputLimitError")
     assert "bytes" in reason or "offset" in reason or "truncated" in reason
 
 
