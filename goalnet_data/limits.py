@@ -9,7 +9,6 @@ skipped and recorded, the others build. :data:`DEFAULT_LIMITS` is what the reade
 from __future__ import annotations
 
 import dataclasses
-import re
 import reprlib
 from typing import Any
 
@@ -106,16 +105,21 @@ def check_timestamp_us(value: int, limits: InputLimits, path: str, record: str, 
         )  # fmt: skip
 
 
-_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
-
-
 def json_depth(text: str) -> int:
     """Largest nesting depth of ``[`` / ``{`` in JSON ``text`` (strings skipped), without recursion.
 
+    Vectorized: escape pairs are removed first (in valid JSON every backslash starts a two-character escape, and a
+    left-to-right scan pairs them exactly), then the characters after an odd number of quotes are inside strings.
     Malformed text gives some number; the decoder reports the syntax error afterwards.
     """
-    b = np.frombuffer(_STRING.sub("", text).encode("utf-8", "replace"), dtype=np.uint8)
-    step = ((b == 0x5B) | (b == 0x7B)).astype(np.int64) - ((b == 0x5D) | (b == 0x7D))
+    plain = text.replace("\\\\", "").replace('\\"', "")
+    b = np.frombuffer(plain.encode("utf-8", "replace"), dtype=np.uint8)
+    c = b[(b == 0x22) | (b == 0x5B) | (b == 0x5D) | (b == 0x7B) | (b == 0x7D)]  # quotes and brackets only
+    inside = np.logical_xor.accumulate(c == 0x22)  # after an odd number of quotes
+    step = np.zeros(len(c), dtype=np.int32)
+    step[(c == 0x5B) | (c == 0x7B)] = 1
+    step[(c == 0x5D) | (c == 0x7D)] = -1
+    step[inside] = 0
     return int(np.cumsum(step).max(initial=0))
 
 
