@@ -305,7 +305,7 @@ def _json(path: str, topic: str, message: Any, limits: InputLimits = DEFAULT_LIM
             raise InputLimitError(path, record, "data", problem)
         return json.loads(text)
     except RecursionError:
-        raise InputLimitError(path, record, "data", "JSON nested deeper than the decoder's recursion limit") from None
+        raise InputLimitError(path, record, "data", "JSON nesting too deep for the decoder") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise SourceFormatError(path, record, "data", f"bad JSON ({exc})") from exc
 

@@ -141,7 +141,7 @@ def _decode_one(decoder: json.JSONDecoder, buf: _Buffer, path: Path, index: int)
         buf.fill(ahead)
         try:
             value, end = decoder.raw_decode(buf.text, buf.pos)
-        except RecursionError:
+        except RecursionError:  # a streamed record the C decoder cannot follow (its depth is not pre-measured)
             raise _too_deep(path, f"#{index}") from None
         except json.JSONDecodeError as exc:
             near_end = exc.pos >= len(buf.text) - _TAIL_SLACK or exc.msg.startswith("Unterminated string")
@@ -164,8 +164,8 @@ def _malformed(path: Path, index: int, offset: int, problem: str) -> SourceForma
 def _too_deep(
     path: Path, record: str, depth: int | None = None, limit: int = DEFAULT_LIMITS.max_json_depth
 ) -> InputLimitError:
-    got = "deeper than the decoder's recursion limit" if depth is None else f"{depth} levels deep"
-    return InputLimitError(str(path), record, "-", f"JSON nesting {got} (limit {limit})")
+    got = "too deep for the decoder" if depth is None else f"{depth} levels deep"
+    return InputLimitError(str(path), record, "-", f"JSON nesting {got} (limit {limit} levels)")
 
 
 def load_json(path: str | Path, max_depth: int = DEFAULT_LIMITS.max_json_depth) -> Any:
