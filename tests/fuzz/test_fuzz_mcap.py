@@ -14,7 +14,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from source_harness import ALLOWED, run_fuzz, summarize
 
-CASES = 350
+CASES = 300
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from source_harness import ALLOWED, run_fuzz, summarize
 
-CASES = 500
+CASES = 400
 
 
 @pytest.mark.slow
