@@ -37,3 +37,15 @@ def test_a_worker_that_stops_answering_is_a_failure_not_a_pass() -> None:
         assert out["outcome"] in ("hang", "memory")
     finally:
         w.stop()
+
+
+def test_replays_of_cases_the_long_runs_found(tmp_path: Path) -> None:
+    import random
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "sources" / "mcap"))
+    from source_harness import ALLOWED, McapCases
+
+    cases = McapCases(tmp_path)
+    # mcap seed 7 case 4610: a flipped byte in the FileDescriptorSet made SceneUpdate.metadata a singular field
+    out = cases.run(random.Random("mcap:7:4610"))
+    assert out["outcome"] in ALLOWED, out

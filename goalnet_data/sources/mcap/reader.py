@@ -20,6 +20,7 @@ corrupt raises :class:`~goalnet_data.errors.SourceFormatError` with a one-line m
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -154,14 +155,17 @@ def read_log(
                 if role == Role.OBJECTS:
                     if not _inside(t, win.objects):
                         continue
-                    col.scene_update(_decode(p, factory, decoders, schema, channel, message), t)
+                    msg = _decode(p, factory, decoders, schema, channel, message)
+                    with _contract_shape(p, name, channel.topic, t):
+                        col.scene_update(msg, t)
                     col.counters["snapshots"] += 1
                 elif role == Role.TF:
                     if not _inside(t, win.transforms):
                         continue
                     tf = _decode(p, factory, decoders, schema, channel, message)
-                    for one in tf.transforms if name == C.FRAME_TRANSFORMS_SCHEMA else (tf,):
-                        col.frame_transform(one, t)
+                    with _contract_shape(p, name, channel.topic, t):
+                        for one in tf.transforms if name == C.FRAME_TRANSFORMS_SCHEMA else (tf,):
+                            col.frame_transform(one, t)
                     col.counters["transform_messages"] += 1
                 elif role == Role.LANE_MAP:
                     if lane_map is None:
@@ -293,6 +297,18 @@ def _decode(
         raise SourceFormatError(
             path, f"message at log_time {message.log_time} on {channel.topic}", "data", f"cannot decode ({exc})"
         ) from exc
+
+
+@contextlib.contextmanager
+def _contract_shape(path: str, schema: str, topic: str, log_time: int) -> Iterator[None]:
+    """Turn a decoded message that lacks the contract's fields (its schema came from the file) into a typed error."""
+    try:
+        yield
+    except (AttributeError, TypeError) as exc:
+        raise SourceFormatError(
+            path, f"message at log_time {log_time} on {topic}", schema,
+            f"the file's schema does not give the message the contract's fields ({type(exc).__name__}: {exc})",
+        ) from exc  # fmt: skip
 
 
 def _json(path: str, topic: str, message: Any, limits: InputLimits = DEFAULT_LIMITS) -> Any:
