@@ -2,8 +2,8 @@
 
 Each case mutates one input that sits beside a good one (nuScenes: one table or the map expansion of a two-scene
 dataroot; MCAP: a victim log next to a good log), runs the source and the per-scene build step exactly as
-``build_dataset`` does (:func:`goalnet_data.pipeline.build._process`: load, features, row check, typed errors
-skipped and recorded), and compares every scene with the clean run. Outcomes:
+``build_dataset`` does (``goalnet_data.pipeline.build.process_scene``, or ``_process`` before the build engines:
+load, features, row check, typed errors skipped and recorded), and compares every scene with the clean run. Outcomes:
 
 - allowed: ``identical`` (every scene equals the clean run), ``skipped`` (a scene skipped with a one-line reason,
   the others equal), ``changed`` (the mutated input built other rows, all of which passed the row check: e.g. a
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import functools
 import hashlib
 import json
 import os
@@ -153,13 +154,17 @@ class _Scenes:
 
     def results(self, source: Any) -> dict[str, tuple[str, str]]:
         """key -> ("rows", sha256 of the Arrow stream) or ("skipped", reason)."""
-        from goalnet_data.pipeline.build import _init_worker, _process
+        from goalnet_data.pipeline import build
 
         source.describe()
-        _init_worker(source, self.pipeline)
+        if hasattr(build, "process_scene"):  # the engine-based build: process_scene(source, pipeline, key)
+            step = functools.partial(build.process_scene, source, self.pipeline)
+        else:  # the pool-based build: a per-process source, then _process(key)
+            build._init_worker(source, self.pipeline)
+            step = build._process
         out: dict[str, tuple[str, str]] = {}
         for key in source.scene_keys():
-            _, data, _, error, _ = _process(key)
+            _, data, _, error, _ = step(key)
             out[key] = ("skipped", error) if data is None else ("rows", hashlib.sha256(data).hexdigest())
         return out
 
