@@ -23,9 +23,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, check_at_most
 from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.scene import Scene
+from goalnet_data.scene.screen import screen_tracks
 from goalnet_data.shards.io import sha256_file
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.lanemap import locate_nuscenes_map, resolve_map
@@ -91,6 +93,7 @@ class LogEntry:
         probe: its channels and metadata (None when it could not be read).
         problem: why it cannot be built ("" when it can); the error is raised again on load.
         windows: ``(start_ns, end_ns)`` cores; one ``(None, None)`` for a log that is one scene.
+        over_limit: the problem is an :class:`~goalnet_data.errors.InputLimitError` (raised as one again).
     """
 
     name: str
@@ -100,6 +103,7 @@ class LogEntry:
     probe: LogProbe | None
     problem: tuple[str, str, str, str] | None
     windows: tuple[tuple[int | None, int | None], ...]
+    over_limit: bool = False
 
 
 def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
@@ -156,6 +160,8 @@ def _windows(probe: LogProbe, config: McapConfig) -> tuple[tuple[int | None, int
         return ((None, None),)
     length = round(config.max_scene_s * 1e9)
     n = math.ceil((end - start + 1) / length)
+    lim = DEFAULT_LIMITS.max_log_windows
+    check_at_most(n, lim, probe.path, f"messages on {config.objects_topic}", "log_time", "time windows of the log")
     return tuple((start + k * length, start + (k + 1) * length) for k in range(n))
 
 
@@ -194,14 +200,24 @@ class McapSource:
             names[f.stem] = f
             probe: LogProbe | None = None
             problem = None
+            windows: tuple[tuple[int | None, int | None], ...] = ((None, None),)
             try:
                 probe = probe_log(f)
                 check_usable(probe, cfg)
+                windows = _windows(probe, cfg)
             except SourceFormatError as exc:
                 errors.append(exc)
                 problem = (exc.path, exc.record, exc.field, exc.problem)
-            windows = _windows(probe, cfg) if probe is not None else ((None, None),)
-            entries.append(LogEntry(f.stem, str(f), sha256_file(f), f.stat().st_size, probe, problem, windows))
+            try:
+                digest, size = sha256_file(f), f.stat().st_size
+            except OSError as exc:  # unreadable: recorded like any other unusable log
+                digest, size = "", 0
+                if problem is None:
+                    err = SourceFormatError(str(f), "file", "path", f"cannot read: {exc.strerror or exc}")
+                    errors.append(err)
+                    problem = (err.path, err.record, err.field, err.problem)
+            over = bool(errors) and problem is not None and isinstance(errors[-1], InputLimitError)
+            entries.append(LogEntry(f.stem, str(f), digest, size, probe, problem, windows, over))
         if len(errors) == len(entries):
             if len(errors) == 1:
                 raise errors[0]
@@ -266,7 +282,8 @@ class McapSource:
         i, k = self._keys[key]
         entry = self.entries[i]
         if entry.problem is not None or entry.probe is None:
-            raise SourceFormatError(*(entry.problem or (entry.path, "log", "file", "unreadable")))
+            problem = entry.problem or (entry.path, "log", "file", "unreadable")
+            raise (InputLimitError if entry.over_limit else SourceFormatError)(*problem)
         cfg = self.config
         core = entry.windows[k]
         lo, hi = core
@@ -284,7 +301,7 @@ class McapSource:
                 f"{contents.counters.get('snapshots', 0)} snapshot(s) on {cfg.objects_topic} but no entity with a cube",
             )  # fmt: skip
         core_us = (None if lo is None else lo // 1000, None if hi is None else hi // 1000)
-        result, sample_frames = build_tracks(contents.snapshots, contents.transforms, cfg.tracks, core_us)
+        result, sample_frames = build_tracks(contents.snapshots, contents.transforms, cfg.tracks, core_us, entry.path)
         smap = resolve_map(
             entry.path,
             contents.lane_map,
@@ -294,8 +311,10 @@ class McapSource:
             cfg.map_root,
             contents.skipped,
         )
-        scene = Scene(key, smap.map_name, result.tracks, smap.lanes, smap.stop_lines, smap.traffic_lights)
-        sample_ids = tuple(f"{entry.name}@{int(t)}" for t in result.tracks.timestamps_us)
+        screened = screen_tracks(result.tracks, bad_quaternion=result.bad_quaternion)
+        tracks = screened.tracks
+        scene = Scene(key, smap.map_name, tracks, smap.lanes, smap.stop_lines, smap.traffic_lights)
+        sample_ids = tuple(f"{entry.name}@{int(t)}" for t in tracks.timestamps_us)
         targets = default_targets(scene, cfg.include_parked) & sample_frames[:, None]
         report = {
             "log": entry.name,
@@ -308,12 +327,13 @@ class McapSource:
             "messages": contents.counters,
             "tracks": result.report,
             "map": smap.report,
-            "agents": result.tracks.num_agents,
+            "agents": tracks.num_agents,
+            **screened.report(),
             "target_rows": int(targets.sum()),
         }
         logger.info(
             "%s: %d frames, %d agents, %d target rows, %d id collision snapshots",
-            key, result.tracks.num_frames, result.tracks.num_agents, int(targets.sum()),
+            key, tracks.num_frames, tracks.num_agents, int(targets.sum()),
             result.report["id_collisions"]["snapshots_with_collisions"],
         )  # fmt: skip
         return SourceScene(scene, sample_ids, targets, cfg.split, report)

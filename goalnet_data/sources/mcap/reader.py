@@ -20,22 +20,25 @@ corrupt raises :class:`~goalnet_data.errors.SourceFormatError` with a one-line m
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import io
 import json
 import logging
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, json_depth
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.collect import Collector, Snapshots, Transforms
 from goalnet_data.sources.mcap.probe import (
+    BoundedLog,
     ChannelInfo,
     LogProbe,
     Role,
     channel_role,
+    decompressed_records,
     format_error,
     linear_records,
     mcap_errors,
@@ -124,7 +127,7 @@ def read_log(
         else:
             roles.setdefault(role, []).append(ch)
             wanted_topics.add(ch.topic)
-    col = Collector()
+    col = Collector(p)
     lane_map: dict[str, Any] | None = None
     lane_topic = ""
     lights: list[tuple[int, str, str]] = []
@@ -148,17 +151,21 @@ def read_log(
                     info = ChannelInfo(channel.topic, name, senc, channel.message_encoding, 0)
                     role = role_of[channel.id] = channel_role(info, objects_topic)[0]
                 t = int(message.log_time)
+                col.check_log_time(t, f"message {n} on {channel.topic}")
                 if role == Role.OBJECTS:
                     if not _inside(t, win.objects):
                         continue
-                    col.scene_update(_decode(p, factory, decoders, schema, channel, message), t)
+                    msg = _decode(p, factory, decoders, schema, channel, message)
+                    with _contract_shape(p, name, channel.topic, t):
+                        col.scene_update(msg, t)
                     col.counters["snapshots"] += 1
                 elif role == Role.TF:
                     if not _inside(t, win.transforms):
                         continue
                     tf = _decode(p, factory, decoders, schema, channel, message)
-                    for one in tf.transforms if name == C.FRAME_TRANSFORMS_SCHEMA else (tf,):
-                        col.frame_transform(one, t)
+                    with _contract_shape(p, name, channel.topic, t):
+                        for one in tf.transforms if name == C.FRAME_TRANSFORMS_SCHEMA else (tf,):
+                            col.frame_transform(one, t)
                     col.counters["transform_messages"] += 1
                 elif role == Role.LANE_MAP:
                     if lane_map is None:
@@ -189,7 +196,7 @@ def read_log(
 
 def _iter_messages(
     path: str,
-    fh: io.BufferedReader,
+    fh: BoundedLog,
     probe: LogProbe,
     topics: set[str],
     untimed: set[str],
@@ -233,7 +240,7 @@ def _iter_messages(
 
 
 def _iter_indexed(
-    fh: io.BufferedReader, topics: set[str], lo: int | None, hi: int | None
+    fh: BoundedLog, topics: set[str], lo: int | None, hi: int | None
 ) -> Iterator[tuple[Any, Any, Any]]:
     """Messages of ``topics`` with log time in [lo, hi), through the chunk index, one chunk in memory at a time.
 
@@ -242,10 +249,8 @@ def _iter_indexed(
     from mcap.data_stream import ReadDataStream
     from mcap.reader import SeekingReader
     from mcap.records import Chunk, Message
-    from mcap.stream_reader import breakup_chunk
-
     fh.seek(0)
-    summary = SeekingReader(fh, validate_crcs=True).get_summary()
+    summary = SeekingReader(fh, validate_crcs=True, record_size_limit=fh.limits.max_record_bytes).get_summary()
     if summary is None:  # pragma: no cover - the probe found an index
         return
     wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
@@ -259,7 +264,7 @@ def _iter_indexed(
     for ci in sorted(chunks, key=lambda c: c.chunk_start_offset):
         fh.seek(ci.chunk_start_offset + 1 + 8)
         chunk = Chunk.read(ReadDataStream(fh))
-        for rec in breakup_chunk(chunk, validate_crc=True):
+        for rec in decompressed_records(fh.path, chunk, fh.limits):
             if not isinstance(rec, Message) or rec.channel_id not in wanted:
                 continue
             if (lo is not None and rec.log_time < lo) or (hi is not None and rec.log_time >= hi):
@@ -294,13 +299,31 @@ def _decode(
         ) from exc
 
 
-def _json(path: str, topic: str, message: Any) -> Any:
+@contextlib.contextmanager
+def _contract_shape(path: str, schema: str, topic: str, log_time: int) -> Iterator[None]:
+    """Turn a decoded message that lacks the contract's fields (its schema came from the file) into a typed error."""
     try:
-        return json.loads(message.data)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        yield
+    except (AttributeError, TypeError) as exc:
         raise SourceFormatError(
-            path, f"message at log_time {message.log_time} on {topic}", "data", f"bad JSON ({exc})"
-        ) from exc
+            path, f"message at log_time {log_time} on {topic}", schema,
+            f"the file's schema does not give the message the contract's fields ({type(exc).__name__}: {exc})",
+        ) from exc  # fmt: skip
+
+
+def _json(path: str, topic: str, message: Any, limits: InputLimits = DEFAULT_LIMITS) -> Any:
+    record = f"message at log_time {message.log_time} on {topic}"
+    try:
+        text = bytes(message.data).decode("utf-8")
+        depth = json_depth(text)
+        if depth > limits.max_json_depth:
+            problem = f"JSON nested {depth} levels deep (limit {limits.max_json_depth})"
+            raise InputLimitError(path, record, "data", problem)
+        return json.loads(text)
+    except RecursionError:
+        raise InputLimitError(path, record, "data", "JSON nesting too deep for the decoder") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SourceFormatError(path, record, "data", f"bad JSON ({exc})") from exc
 
 
 def _light_states(path: str, topic: str, t: int, obj: Any) -> list[tuple[int, str, str]]:
@@ -329,6 +352,8 @@ def objects_time_range(probe: LogProbe, objects_topic: str) -> tuple[int, int]:
         try:
             for _, _, message in _iter_messages(probe.path, fh, probe, {objects_topic}, set(), set(), TimeWindow()):
                 t = int(message.log_time)
+                if not DEFAULT_LIMITS.min_timestamp_us * 1000 <= t <= DEFAULT_LIMITS.max_timestamp_us * 1000:
+                    raise InputLimitError(probe.path, f"message on {objects_topic}", "log_time", f"{t} ns out of range")
                 lo = t if lo is None else min(lo, t)
                 hi = t if hi is None else max(hi, t)
         except mcap_errors() as exc:

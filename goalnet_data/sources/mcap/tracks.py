@@ -32,7 +32,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from goalnet_data.limits import DEFAULT_LIMITS, check_track_size
 from goalnet_data.scene.categories import AgentCategory
+from goalnet_data.scene.screen import quaternion_flags
 from goalnet_data.scene.tracks import AgentTracks
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.collect import Snapshots, Transforms
@@ -107,11 +109,14 @@ class TrackResult:
         tracks: the tracks on the selected frames (the ego last, if any).
         snapshot_times_us: (S,) distinct snapshot times, ascending.
         report: JSON-ready counts (snapshots, frames, collisions, unresolved frames, ...).
+        bad_quaternion: (A,) bool, agents with a cube orientation that is not a unit quaternion at a frame
+            (for :func:`goalnet_data.scene.screen.screen_tracks`); None: not checked.
     """
 
     tracks: AgentTracks
     snapshot_times_us: IntArray
     report: dict[str, Any]
+    bad_quaternion: NDArray[np.bool_] | None = None
 
 
 def select_frames(times_us: IntArray, step_us: int, tolerance_us: int) -> NDArray[np.bool_]:
@@ -231,6 +236,7 @@ def build_tracks(
     transforms: Transforms,
     cfg: TrackConfig,
     core_us: tuple[int | None, int | None] = (None, None),
+    path: str = "",
 ) -> tuple[TrackResult, NDArray[np.bool_]]:
     """Tracks on the selected frames of ``snap`` (see the module docstring).
 
@@ -239,6 +245,7 @@ def build_tracks(
         transforms: ``/tf`` transforms (entity frames and the ego).
         cfg: :class:`TrackConfig`.
         core_us: [start, end) of the frames that get samples (a window's core); None: unbounded.
+        path: the log, for error messages.
 
     Returns:
         ``(result, sample_frames)``: :class:`TrackResult` and (T,) bool, the frames inside ``core_us``.
@@ -330,6 +337,7 @@ def build_tracks(
     t = len(frame_times)
     report["frames"] = t
     report["tracks_without_frames"] = len(names) - a
+    check_track_size(a + 1, t, DEFAULT_LIMITS, path, "tracked objects")  # before the dense (A, T) arrays
     ego = _ego(tree, frame_times, cfg)
     n = a + (1 if ego is not None else 0)
     shape = (n, t)
@@ -381,7 +389,8 @@ def build_tracks(
         core &= frame_times >= lo
     if hi is not None:
         core &= frame_times < hi
-    return TrackResult(tracks, snap_times, report), core
+    bad_q = quaternion_flags(snap.pose[rows, 3:], ai, n)
+    return TrackResult(tracks, snap_times, report, bad_q), core
 
 
 def _unique(names: list[str]) -> list[str]:

@@ -27,6 +27,7 @@ import numpy as np
 
 from goalnet_data.errors import GoalnetError
 from goalnet_data.pipeline.source import SourceScene, default_targets
+from goalnet_data.scene.screen import screen_tracks
 from goalnet_data.sources.nuscenes.reader import NuScenesReader
 from goalnet_data.sources.nuscenes.splits import PREDICTION_SCENES, PREDICTION_SPLITS, SCENE_SPLITS
 from goalnet_data.sources.nuscenes.versions import resolve_version
@@ -112,7 +113,7 @@ class NuScenesSource:
     def input_files(self) -> list[tuple[str, Path]]:
         """``(name relative to the dataroot, path)`` of every file the build reads: tables, maps, split file."""
         vdir = self.dataroot / self.version  # type: ignore[operator]
-        files = sorted(vdir.glob("*.json"))
+        files = sorted(p for p in vdir.glob("*.json") if p.is_file())
         maps = sorted({info.map_name for info in self._infos()})
         files += [self.dataroot / "maps" / "expansion" / f"{m}.json" for m in maps]
         pred = self.dataroot / PREDICTION_SCENES
@@ -136,17 +137,24 @@ class NuScenesSource:
     def load(self, key: str) -> SourceScene:
         """One scene with its rows: the split's tokens, or every dynamic vehicle."""
         ns = self._reader.load_scene(key)
-        scene = ns.scene
+        screened = screen_tracks(ns.scene.tracks, bad_quaternion=ns.bad_quaternion)
+        scene = dataclasses.replace(ns.scene, tracks=screened.tracks)
+        report: dict[str, Any] | None = None
+        if screened.dropped_ids:
+            report = screened.report()
+            n = len(screened.dropped_ids)
+            log.warning("scene %s: dropped %d non-physical agent(s): %s", key, n, screened.dropped)
         if self._pairs is not None:
             wanted = self._pairs.get(ns.info.name, set())
             agent_of = {tok: a for a, tok in enumerate(scene.tracks.ids.tolist())}
             targets = np.zeros((scene.tracks.num_frames, scene.tracks.num_agents), dtype=bool)
             for inst, sample in wanted:
-                targets[ns.frame_of_sample(sample), agent_of[inst]] = True
+                if inst in agent_of:  # a dropped agent's rows are counted in the report
+                    targets[ns.frame_of_sample(sample), agent_of[inst]] = True
             targets &= scene.tracks.valid.T
         else:
             targets = default_targets(scene)
-        return SourceScene(scene, ns.sample_tokens, targets, self.split or "all")
+        return SourceScene(scene, ns.sample_tokens, targets, self.split or "all", report)
 
 
 def source_from_options(dataroot: str | None, version: str | None, split: str | None) -> NuScenesSource:

@@ -22,7 +22,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, json_depth
 
 logger = logging.getLogger(__name__)
 
@@ -140,6 +141,8 @@ def _decode_one(decoder: json.JSONDecoder, buf: _Buffer, path: Path, index: int)
         buf.fill(ahead)
         try:
             value, end = decoder.raw_decode(buf.text, buf.pos)
+        except RecursionError:  # a streamed record the C decoder cannot follow (its depth is not pre-measured)
+            raise _too_deep(path, f"#{index}") from None
         except json.JSONDecodeError as exc:
             near_end = exc.pos >= len(buf.text) - _TAIL_SLACK or exc.msg.startswith("Unterminated string")
             if buf.eof or not near_end:
@@ -158,12 +161,29 @@ def _malformed(path: Path, index: int, offset: int, problem: str) -> SourceForma
     return SourceFormatError(str(path), f"#{index}", "-", f"malformed JSON at character {offset}: {problem}")
 
 
-def load_json(path: str | Path) -> Any:
-    """``json.load`` a small file, turning I/O and syntax errors into :class:`SourceFormatError`."""
+def _too_deep(
+    path: Path, record: str, depth: int | None = None, limit: int = DEFAULT_LIMITS.max_json_depth
+) -> InputLimitError:
+    got = "too deep for the decoder" if depth is None else f"{depth} levels deep"
+    return InputLimitError(str(path), record, "-", f"JSON nesting {got} (limit {limit} levels)")
+
+
+def load_json(path: str | Path, max_depth: int = DEFAULT_LIMITS.max_json_depth) -> Any:
+    """``json.load`` a small file, turning I/O and syntax errors into :class:`SourceFormatError`.
+
+    The nesting depth is measured first (iteratively): deeper than ``max_depth`` is an
+    :class:`~goalnet_data.errors.InputLimitError`, so no decoder recursion grows with the input.
+    """
     path = Path(path)
     try:
         with path.open("r", encoding="utf-8") as handle:
-            return json.load(handle)
+            text = handle.read()
+        depth = json_depth(text)
+        if depth > max_depth:
+            raise _too_deep(path, "-", depth, max_depth)
+        return json.loads(text)
+    except RecursionError:
+        raise _too_deep(path, "-", None, max_depth) from None
     except OSError as exc:
         raise SourceFormatError(str(path), "-", "-", f"cannot open: {exc.strerror or exc}") from exc
     except json.JSONDecodeError as exc:
