@@ -49,7 +49,7 @@ def test_export_all_and_one_scene(dataset: Path, tmp_path: Path, capsys: pytest.
     [
         (["--out", "{tmp}/x.json"], "unknown file type '.json'"),
         (["--out", "{tmp}/x.mcap", "--scene", "nope"], "--scene nope: not in the dataset"),
-        (["--out", "{tmp}"], "unknown file type"),
+        (["--out", "{tmp}"], "is a directory"),
     ],
 )
 def test_export_errors_are_one_line(

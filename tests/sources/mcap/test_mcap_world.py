@@ -37,7 +37,8 @@ def close(a: object, b: object) -> bool:
 @pytest.fixture(scope="module")
 def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("world")
-    cfg = synthetic_world.WorldConfig(num_scenes=1, seed=3, keyframes=20)
+    # a seed whose calibrated world has traffic lights near its actors (asserted below)
+    cfg = synthetic_world.WorldConfig(num_scenes=1, seed=1, keyframes=20)
     nuscenes_writer.write_nuscenes(cfg, root / "nusc")
     stats = write_world_mcap(cfg, root / "mcap")
     assert stats["scenes"] == 1 and len(stats["files"]) == 1
@@ -67,6 +68,7 @@ def test_mcap_of_a_world_builds_the_samples_of_its_nuscenes_build(world: Path) -
     assert lit_a == lit_b
     # per-lane light states likewise: UNKNOWN everywhere in the nuScenes build, the simulated states in the MCAP one
     assert all(v == 0 for r in a.values() for v in r["map_lane_light"])
+    assert lit_b > 0, "the test world must have traffic lights near its actors"
     assert any(v != 0 for r in b.values() for v in r["map_lane_light"])
 
 

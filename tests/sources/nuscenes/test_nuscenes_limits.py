@@ -39,7 +39,8 @@ def edit_map(hm: HandMade, fn: Callable[[dict[str, Any]], None]) -> None:
 
 
 def build(hm: HandMade, out: Path) -> Any:
-    return build_dataset(NuScenesSource(hm.root, hm.version), out, PipelineConfig())
+    # allow_empty: some cases skip every scene, and the skip records are what these tests read
+    return build_dataset(NuScenesSource(hm.root, hm.version), out, PipelineConfig(), allow_empty=True)
 
 
 @pytest.mark.parametrize("segments", [[0.0, 1e7, 0.0], [1e9, 0.0, 0.0], [1e308, 1e308, 1e308]])
