@@ -39,6 +39,11 @@ def predict_stream(model: Predictor, stream: ShardStream, device: torch.device) 
 
 def evaluate(model: Predictor, stream: ShardStream, device: torch.device) -> dict[str, Any]:
     """Metric summary (``{"all": ..., "turning": ...}``, see :mod:`goalnet_model.metrics`) over a stream."""
+    return accumulate_metrics(model, stream, device).summary()
+
+
+def accumulate_metrics(model: Predictor, stream: ShardStream, device: torch.device) -> MetricAccumulator:
+    """Every actor's metrics over a stream (:class:`~goalnet_model.metrics.MetricAccumulator`)."""
     acc = MetricAccumulator()
     for batch, pred in predict_stream(model, stream, device):
         acc.add(
@@ -49,7 +54,7 @@ def evaluate(model: Predictor, stream: ShardStream, device: torch.device) -> dic
                 batch.future_xy.double().numpy(),
             )
         )
-    return acc.summary()
+    return acc
 
 
 def top_modes(

@@ -19,9 +19,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from goalnet_model.evaluate import predict_stream
+from goalnet_model.evaluate import accumulate_metrics
 from goalnet_model.loader import ShardStream
-from goalnet_model.metrics import MetricAccumulator, actor_metrics
 from goalnet_model.predictor import Predictor
 
 log = logging.getLogger(__name__)
@@ -92,16 +91,7 @@ def evaluate_with_arrays(
     model: Predictor, stream: ShardStream, device: torch.device
 ) -> tuple[dict[str, Any], dict[str, list[float]]]:
     """The metric summary over a stream plus the per-actor values of :data:`BOOTSTRAP_METRICS`."""
-    acc = MetricAccumulator()
-    for batch, pred in predict_stream(model, stream, device):
-        acc.add(
-            actor_metrics(
-                pred.trajectories.double().numpy(),
-                pred.probabilities.double().numpy(),
-                pred.mode_valid.numpy(),
-                batch.future_xy.double().numpy(),
-            )
-        )
+    acc = accumulate_metrics(model, stream, device)
     arrays = acc.arrays()
     per_actor = {k: [float(v) for v in arrays[k]] for k in BOOTSTRAP_METRICS} if arrays else {}
     return acc.summary(), per_actor

@@ -1,6 +1,6 @@
 """Physical bounds shared by the source readers (checked before a value reaches the lane graph or a shard).
 
-- Coordinates: ``|x|, |y| <= MAX_ABS_COORD_M`` (every dataset's metric frame is well inside 10,000 km).
+- Coordinates: ``|x|, |y| <= MAX_ABS_COORD_M``, the input limit of :mod:`goalnet_data.limits` (one owner).
 - Lane geometry: the lane graph's spatial index covers each segment's bounding box with 8 m cells; a map whose
   segments would need more than :data:`MAX_INDEX_CELLS` cells in all (a few absurdly long diagonal segments) is
   refused instead of allocating gigabytes.
@@ -14,8 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS
 
-MAX_ABS_COORD_M = 1e7
+MAX_ABS_COORD_M = DEFAULT_LIMITS.max_coordinate_m
 MAX_INDEX_CELLS = 20_000_000
 INDEX_CELL_M = 8.0
 

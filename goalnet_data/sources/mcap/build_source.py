@@ -29,6 +29,7 @@ from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.scene import Scene
 from goalnet_data.scene.screen import screen_tracks
 from goalnet_data.shards.io import sha256_file
+from goalnet_data.sources.inputs import expand_inputs as expand_files
 from goalnet_data.sources.mcap import contract as C
 from goalnet_data.sources.mcap.lanemap import locate_nuscenes_map, resolve_map
 from goalnet_data.sources.mcap.probe import LogProbe, Role, channel_role, probe_log
@@ -110,22 +111,9 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
     """Files given, and ``*.mcap`` files under directories given (sorted), without repeats.
 
     Raises:
-        ValueError: an input does not exist, or a directory holds no ``.mcap`` file.
+        ValueError: an input does not exist, or a directory holds no such file.
     """
-    out: list[Path] = []
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            found = sorted(q for q in p.rglob("*.mcap") if q.is_file())
-            if not found:
-                raise ValueError(f"{p}: no .mcap files in this directory")
-            out.extend(found)
-        elif p.is_file():
-            out.append(p)
-        else:
-            raise ValueError(f"{p}: no such file or directory")
-    seen: set[Path] = set()
-    return [p for p in out if not (p.resolve() in seen or seen.add(p.resolve()))]  # type: ignore[func-returns-value]
+    return expand_files(inputs, lambda q: q.suffix == ".mcap", ".mcap files")
 
 
 def check_usable(probe: LogProbe, config: McapConfig) -> None:

@@ -28,6 +28,7 @@ from goalnet_data.geometry.transforms import wrap_angle
 from goalnet_data.pipeline.source import SourceScene, default_targets
 from goalnet_data.scene.scene import Scene
 from goalnet_data.scene.tracks import AgentTracks
+from goalnet_data.sources.inputs import expand_inputs as expand_files
 from goalnet_data.sources.registry import input_fingerprint
 from goalnet_data.sources.womd.crc32c import implementation
 from goalnet_data.sources.womd.scenario import ScenarioLimits, parse_scenario
@@ -73,27 +74,9 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
     """Files given, and files under directories given whose name contains ``.tfrecord`` (sorted), no repeats.
 
     Raises:
-        ValueError: an input does not exist, or a directory holds no TFRecord file.
+        ValueError: an input does not exist, or a directory holds no such file.
     """
-    out: list[Path] = []
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            found = sorted(q for q in p.rglob("*") if q.is_file() and ".tfrecord" in q.name)
-            if not found:
-                raise ValueError(f"{p}: no *.tfrecord* files in this directory")
-            out.extend(found)
-        elif p.is_file():
-            out.append(p)
-        else:
-            raise ValueError(f"{p}: no such file or directory")
-    seen: set[Path] = set()
-    unique = []
-    for p in out:
-        if p.resolve() not in seen:
-            seen.add(p.resolve())
-            unique.append(p)
-    return unique
+    return expand_files(inputs, lambda q: ".tfrecord" in q.name, "*.tfrecord* files")
 
 
 @dataclasses.dataclass(frozen=True)
