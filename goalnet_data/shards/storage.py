@@ -121,5 +121,7 @@ class DatasetLocation:
         if size > limit:
             raise GoalnetError(f"{path}: {size} bytes, more than the {limit} this file may have")
         with self.filesystem.open_input_stream(path) as fh:
-            data: bytes = fh.read(limit + 1)
+            data: bytes = fh.read(size + 1)  # what the file holds (a read of n allocates n bytes up front)
+        if len(data) > limit:
+            raise GoalnetError(f"{path}: grew past the {limit} bytes this file may have while it was read")
         return data
