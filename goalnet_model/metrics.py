@@ -14,24 +14,20 @@ Definitions (T = 12 future points at 2 Hz, K modes ranked by predicted probabili
   |a_hat_t - a_t|, CTE_t = |c_hat_t|, averaged over t.
 - ``MR_k`` (nuscenes-devkit MissRateTopK, tolerance 2 m): an actor is missed at k when every one of its top-k
   modes has some point at distance >= 2 m from the ground truth.
-- turning (App. D.1): the heading at the last future waypoint differs from the current heading (+x of the actor
-  frame) by more than 10 degrees, |wrap(yaw_T - yaw_0)| > 10 deg. The shards store positions, not future box
-  headings, so yaw_T is the direction of the chord that ends at the last waypoint and starts at the latest earlier
-  point (the current position included) at least ``TURN_CHORD_M`` = 2 m from it: long enough that annotation
-  noise (a few cm) cannot tilt it, short enough to follow the end of a turn. An actor whose whole future stays
-  within 2 m of its last waypoint has not moved far enough to have turned and is not turning.
+- turning (App. D.1): |wrap(yaw_T - yaw_0)| > 10 deg with yaw_T from a chord of at least 2 m ending at the last
+  waypoint; the rule is defined once in :mod:`goalnet_data.turning` (the realism report uses it too).
 - modes: number of valid modes per actor.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.geometry.frenet import path_from_world
+from goalnet_data.turning import is_turning
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -39,10 +35,8 @@ BoolArray = NDArray[np.bool_]
 K_VALUES = (1, 3, 5, 10)
 MISS_K_VALUES = (1, 5, 10)
 MISS_TOLERANCE_M = 2.0
-TURN_THRESHOLD_DEG = 10.0
 EXPECTED_TOP_K = 100
 GT_PATH_RESOLUTION_M = 0.1
-TURN_CHORD_M = 2.0
 
 
 def rank_modes(probabilities: NDArray[np.floating], mode_valid: BoolArray) -> NDArray[np.int64]:
@@ -116,32 +110,6 @@ def along_cross_errors(trajectories: NDArray[np.floating], future_xy: NDArray[np
     ate = np.abs(est.along_m.reshape(b, s, t) - truth.along_m[:, None, :])
     cte = np.abs(est.cross_m.reshape(b, s, t))
     return ate, cte
-
-
-def final_heading(future_xy: NDArray[np.floating], chord_m: float = TURN_CHORD_M) -> tuple[Array, BoolArray]:
-    """(B,) heading (rad, actor frame) at the last waypoint from a chord of at least ``chord_m``, and whether known.
-
-    The chord runs from the latest point before the last (the current position, the origin, counts as point 0)
-    that lies at least ``chord_m`` from the last waypoint, to the last waypoint.
-    """
-    gt = np.asarray(future_xy, dtype=np.float64)
-    pts = np.concatenate([np.zeros((gt.shape[0], 1, 2)), gt], axis=1)  # (B, T + 1, 2)
-    last = pts[:, -1]  # (B, 2)
-    far = np.hypot(*(pts[:, :-1] - last[:, None]).transpose(2, 0, 1)) >= chord_m  # (B, T)
-    known = far.any(axis=1)
-    start_idx = far.shape[1] - 1 - np.argmax(far[:, ::-1], axis=1)  # latest far point
-    start = np.take_along_axis(pts, start_idx[:, None, None], axis=1)[:, 0]  # (B, 2)
-    d = last - start
-    return np.where(known, np.arctan2(d[:, 1], d[:, 0]), 0.0), known
-
-
-def is_turning(
-    future_xy: NDArray[np.floating], threshold_deg: float = TURN_THRESHOLD_DEG, chord_m: float = TURN_CHORD_M
-) -> BoolArray:
-    """(B,) App. D.1: |wrap(yaw_T - yaw_0)| > ``threshold_deg`` with yaw_T from :func:`final_heading`."""
-    heading, known = final_heading(future_xy, chord_m)
-    out: BoolArray = known & (np.abs(heading) > math.radians(threshold_deg))
-    return out
 
 
 def actor_metrics(

@@ -1,8 +1,7 @@
 """Per-row motion features of a built dataset, from shard columns only (no scene, no map, no torch).
 
-Rows are the *evaluation rows* of App. B.1 (``goalnet_model.loader.Selection.EVAL``): not parked, full 6 s future,
-labels valid, moved at least 1 m over the future. ``goalnet_data`` cannot import that selection (it lives with
-torch), so :func:`eval_mask` restates the rule on the same columns; ``tests/realism`` checks the two agree.
+Rows are the *evaluation rows* of App. B.1 (``goalnet_data.shards.selection.Selection.EVAL``, the loaders' rule):
+not parked, full 6 s future, labels valid, moved at least 1 m over the future.
 
 Features (units in the names; all in the actor frame of the row, +x along the heading):
 
@@ -41,20 +40,18 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from goalnet_data.shards.dataset import ShardDataset
+from goalnet_data.shards.selection import Selection, selection_mask
 from goalnet_data.shards.tensors import ragged_to_numpy, to_numpy
+from goalnet_data.turning import is_turning
 
 Array = NDArray[np.float64]
 
-MIN_EVAL_DISPLACEMENT_M = 1.0
-"""Evaluation rows moved at least this far (``goalnet_model.loader.MIN_EVAL_DISPLACEMENT_M``)."""
 STOPPED_MPS = 0.5
 MAX_ROW_GAP_US = 750_000
 HEADWAY_MIN_SPEED_MPS = 2.0
 LEADER_LATERAL_M = 1.5
 LEADER_YAW_RAD = math.radians(30.0)
 LEADER_MAX_M = 80.0
-TURN_THRESHOLD_RAD = math.radians(10.0)
-TURN_CHORD_M = 2.0
 LANE_KEEP_M = 1.0
 LANE_CHANGE_MIN_M = 2.2
 LANE_CHANGE_MAX_M = 5.0
@@ -126,37 +123,19 @@ def _col(table: pa.Table | pa.RecordBatch, name: str) -> NDArray[np.generic]:
 
 
 def eval_mask(table: pa.Table | pa.RecordBatch) -> NDArray[np.bool_]:
-    """(R,) rows of App. B.1's evaluation selection: not parked, full future, labels valid, moved >= 1 m."""
-    full = _col(table, "has_full_future").astype(bool)
-    parked = _col(table, "is_parked").astype(bool)
-    label = _col(table, "label_valid").astype(bool)
-    disp = _col(table, "future_displacement_m").astype(np.float64)
-    out: NDArray[np.bool_] = full & ~parked & label & (disp >= MIN_EVAL_DISPLACEMENT_M)
+    """(R,) rows of App. B.1's evaluation selection (:mod:`goalnet_data.shards.selection`, the loaders' rule)."""
+    out: NDArray[np.bool_] = np.asarray(selection_mask(table, Selection.EVAL).to_numpy(zero_copy_only=False), bool)
     return out
 
 
 def turning(future_xy: Array, future_valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """(R,) |end heading| > 10 deg, end heading from the chord over the last >= 2 m (see module docstring).
+    """(R,) App. D.1 on the observed future (:func:`goalnet_data.turning.is_turning`).
 
     Args:
         future_xy: (R, T, 2) future positions in the actor frame.
         future_valid: (R, T) observed points; the last valid point is the end.
     """
-    r, t = future_valid.shape
-    pts = np.concatenate([np.zeros((r, 1, 2)), future_xy], axis=1)  # (R, T + 1, 2): current position first
-    ok = np.concatenate([np.ones((r, 1), dtype=bool), future_valid], axis=1)
-    idx = np.arange(t + 1)
-    last = np.where(ok.any(axis=1), np.max(np.where(ok, idx[None, :], -1), axis=1), 0)
-    end = pts[np.arange(r), last]  # (R, 2)
-    dist = np.hypot(*(end[:, None, :] - pts).transpose(2, 0, 1))  # (R, T + 1)
-    far = ok & (dist >= TURN_CHORD_M) & (idx[None, :] < last[:, None])
-    has = far.any(axis=1)
-    back = np.max(np.where(far, idx[None, :], -1), axis=1)
-    start = pts[np.arange(r), np.maximum(back, 0)]
-    chord = end - start
-    yaw_t = np.arctan2(chord[:, 1], chord[:, 0])
-    out: NDArray[np.bool_] = has & (np.abs(yaw_t) > TURN_THRESHOLD_RAD)
-    return out
+    return is_turning(future_xy, future_valid)
 
 
 def time_headway(

@@ -7,12 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from goalnet_data.turning import final_heading, is_turning
 from goalnet_model.metrics import (
     MetricAccumulator,
     actor_metrics,
-    final_heading,
     ground_truth_path,
-    is_turning,
     markdown_table,
     rank_modes,
 )
