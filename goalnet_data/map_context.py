@@ -35,6 +35,7 @@ from goalnet_data.config import MapContextConfig
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene.scene import Scene
+from goalnet_data.shards.tensors import list_parts
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -454,14 +455,6 @@ class MapContextBatch:
     polygon_offsets: IntArray
 
 
-def _list_parts(col: pa.Array | pa.ChunkedArray) -> tuple[IntArray, pa.Array]:
-    """A list column -> ((R + 1,) offsets from 0, its values sliced to the rows)."""
-    arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
-    off = arr.offsets.to_numpy().astype(np.int64)
-    values = arr.values.slice(int(off[0]), int(off[-1] - off[0]))
-    return off - off[0], values
-
-
 def _points(arr: pa.Array) -> F32:
     """fixed_size_list<float32, 2> array -> (P, 2) float32."""
     out: F32 = arr.flatten().to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, 2)
@@ -470,14 +463,14 @@ def _points(arr: pa.Array) -> F32:
 
 def _nested_points(col: pa.Array | pa.ChunkedArray) -> tuple[IntArray, IntArray, F32]:
     """list<list<point>> -> (row offsets (R + 1,), item offsets (I + 1,), points (P, 2))."""
-    row_off, items = _list_parts(col)
+    row_off, items = list_parts(col)
     item_off = items.offsets.to_numpy().astype(np.int64)
     pts = _points(items.values.slice(int(item_off[0]), int(item_off[-1] - item_off[0])))
     return row_off, item_off - item_off[0], pts
 
 
 def _flat(col: pa.Array | pa.ChunkedArray, dtype: type[np.generic]) -> NDArray[np.generic]:
-    _, values = _list_parts(col)
+    _, values = list_parts(col)
     return np.asarray(values.to_numpy(zero_copy_only=False), dtype=dtype)
 
 
@@ -489,7 +482,7 @@ def map_context_batch(table: pa.Table | pa.RecordBatch) -> MapContextBatch:
     """
     lane_off, lane_pt_off, lane_pts = _nested_points(table.column("map_lane_xy"))
     poly_off, poly_pt_off, poly_pts = _nested_points(table.column("map_polygon_xy"))
-    ctl_off, ctl_values = _list_parts(table.column("map_control_xy"))
+    ctl_off, ctl_values = list_parts(table.column("map_control_xy"))
     ctl = ctl_values.flatten().flatten().to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, 2, 2)
     return MapContextBatch(
         lane_points=lane_pts,

@@ -32,14 +32,19 @@ def to_numpy(array: pa.Array | pa.ChunkedArray, shape: tuple[int, ...]) -> NDArr
     return out
 
 
+def list_parts(array: pa.Array | pa.ChunkedArray) -> tuple[NDArray[np.int64], pa.Array]:
+    """A list column -> ((R + 1,) offsets from 0, its values sliced to the rows)."""
+    arr = array.combine_chunks() if isinstance(array, pa.ChunkedArray) else array
+    offsets = arr.offsets.to_numpy().astype(np.int64)
+    inner = arr.values.slice(int(offsets[0]), int(offsets[-1] - offsets[0]))
+    return offsets - offsets[0], inner
+
+
 def ragged_to_numpy(
     array: pa.Array | pa.ChunkedArray, shape: tuple[int, ...]
 ) -> tuple[NDArray[np.generic], NDArray[np.int64]]:
     """A ragged tensor column -> ((P, *shape) values, (R + 1,) offsets)."""
-    arr = array.combine_chunks() if isinstance(array, pa.ChunkedArray) else array
-    offsets = arr.offsets.to_numpy().astype(np.int64)
-    inner = arr.values.slice(int(offsets[0]), int(offsets[-1] - offsets[0]))
-    offsets = offsets - offsets[0]
+    offsets, inner = list_parts(array)
     if not shape:
         return inner.to_numpy(zero_copy_only=False), offsets
     return to_numpy(inner, shape), offsets
