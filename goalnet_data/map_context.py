@@ -217,7 +217,11 @@ def clip_segments(a: Array, b: Array, box: Box) -> tuple[Array, Array, NDArray[n
 
 
 def _clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
-    """Sutherland-Hodgman clip of one (M, 2) polygon to the box; may return fewer than 3 vertices."""
+    """Sutherland-Hodgman clip of one (M, 2) polygon to the box; may return fewer than 3 vertices.
+
+    Vectorized per window edge: vertex i emits itself when inside, then the crossing of edge (i, i+1) when that
+    edge crosses the clip line (the same arithmetic and order as the one-vertex-at-a-time loop).
+    """
     x0, x1, y0, y1 = box
     out = poly
     for axis, limit, keep_below in ((0, x1, True), (0, x0, False), (1, y1, True), (1, y0, False)):
@@ -225,17 +229,19 @@ def _clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
             break
         v = out[:, axis] - limit
         inside = v <= 0 if keep_below else v >= 0
+        if inside.all():
+            continue
         nxt = np.roll(out, -1, axis=0)
         v_n = np.roll(v, -1)
-        in_n = np.roll(inside, -1)
-        pts: list[Array] = []
-        for i in range(len(out)):
-            if inside[i]:
-                pts.append(out[i])
-            if inside[i] != in_n[i]:
-                t = v[i] / (v[i] - v_n[i])
-                pts.append(out[i] + t * (nxt[i] - out[i]))
-        out = np.array(pts).reshape(-1, 2)
+        cross = inside != np.roll(inside, -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = v / (v - v_n)
+        hit = out + t[:, None] * (nxt - out)
+        both = np.empty((len(out), 2, 2))
+        both[:, 0] = out
+        both[:, 1] = hit
+        keep = np.stack([inside, cross], axis=1)
+        out = both[keep]
     return out
 
 
@@ -273,6 +279,10 @@ class MapContextBuilder:
         self.control_kind = np.array(kinds, dtype=np.int8)
         self.polygons = [(p, PolygonKind.CROSSWALK.value) for p in scene.crosswalks]
         self.polygons += [(p, PolygonKind.DRIVABLE_AREA.value) for p in scene.drivable_areas]
+        self.polygon_bbox = np.array(
+            [np.concatenate([p.min(axis=0), p.max(axis=0)]) for p, _ in self.polygons], dtype=np.float64
+        ).reshape(-1, 4)
+        self.polygon_extent = np.array([_extent(p) for p, _ in self.polygons], dtype=np.float64)
         self.lights: tuple[TrafficLight, ...] = scene.traffic_lights
         self._light_lanes = [
             np.array([lanes.index_of[i] for i in light.lane_ids if i in lanes.index_of], dtype=np.int64)
@@ -383,17 +393,22 @@ class MapContextBuilder:
         polys: list[Array] = []
         kinds: list[int] = []
         counts = np.zeros(len(pose), dtype=np.int64)
-        if self.polygons:
-            for r in range(len(pose)):
-                for poly, kind in self.polygons:
-                    d = poly - pose[r, :2]
-                    if np.hypot(d[:, 0], d[:, 1]).min() > self.reach_m + _extent(poly):
-                        continue
-                    clipped = _clip_polygon(_to_actor(poly, np.broadcast_to(pose[r], (len(poly), 3))), self.box)
-                    if len(clipped) >= 3:
-                        polys.append(clipped)
-                        kinds.append(kind)
-                        counts[r] += 1
+        if self.polygons and len(pose):
+            # a vectorized bounding-box bound of the per-vertex test below (never stricter): most pairs end here
+            bb = self.polygon_bbox
+            dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
+            dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)
+            near = dx * dx + dy * dy <= (self.reach_m + self.polygon_extent[None, :]) ** 2
+            for r, g in zip(*np.nonzero(near), strict=True):  # row-major: rows in order, polygons in scene order
+                poly, kind = self.polygons[g]
+                d = poly - pose[r, :2]
+                if np.hypot(d[:, 0], d[:, 1]).min() > self.reach_m + self.polygon_extent[g]:
+                    continue
+                clipped = _clip_polygon(_to_actor(poly, np.broadcast_to(pose[r], (len(poly), 3))), self.box)
+                if len(clipped) >= 3:
+                    polys.append(clipped)
+                    kinds.append(kind)
+                    counts[r] += 1
         vert_counts = np.array([len(p) for p in polys], dtype=np.int64)
         verts = np.concatenate(polys) if polys else np.zeros((0, 2))
         inner = pa.ListArray.from_arrays(

@@ -33,7 +33,7 @@ from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.scene import Scene
 from goalnet_data.scene.tracks import AgentTracks
 from goalnet_data.sources.av2.categories import BOX_SIZE_M, EGO_TRACK_ID, OBJECT_TYPES, PARKED_TYPES
-from goalnet_data.sources.av2.map_archive import load_map_archive, parse_crossings, parse_lanes
+from goalnet_data.sources.av2.map_archive import load_map_archive, parse_crossings, parse_drivable_areas, parse_lanes
 from goalnet_data.sources.av2.scenario import ScenarioLimits, read_scenario
 from goalnet_data.sources.registry import input_fingerprint
 
@@ -184,6 +184,7 @@ class Av2Source:
         data, _ = load_map_archive(e.map_json)
         specs, computed = parse_lanes(str(e.map_json), data)
         crossings = parse_crossings(str(e.map_json), data)
+        drivable = parse_drivable_areas(str(e.map_json), data)
         try:
             lanes = LaneGraph.from_specs(specs)
         except ValueError as exc:
@@ -212,7 +213,8 @@ class Av2Source:
             parked=np.repeat(parked_track[:, None], len(steps), axis=1) & valid,
             is_ego=np.array([t == EGO_TRACK_ID for t in sc.track_ids], dtype=bool).reshape(n_a),
         )
-        scene = Scene(e.scenario_id, sc.city or "av2", tracks, lanes, tuple(crossings), ())
+        crosswalks = tuple(c.polygon for c in crossings)
+        scene = Scene(e.scenario_id, sc.city or "av2", tracks, lanes, tuple(crossings), (), crosswalks, tuple(drivable))
         scored = sc.track_category >= 2
         focal = np.array([t == sc.focal_track_id for t in sc.track_ids], dtype=bool)
         if cfg.targets == "all":
@@ -237,6 +239,7 @@ class Av2Source:
             "centerlines_computed": computed,
             "dangling_successors": lanes.repairs.unknown_successors,
             "pedestrian_crossings": len(crossings),
+            "drivable_areas": len(drivable),
             "target_rows": int(targets.sum()),
         }
         return SourceScene(scene, sample_ids, targets, e.split, report)

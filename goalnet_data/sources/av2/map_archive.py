@@ -4,8 +4,10 @@ Lanes (``lane_segments``, keyed by id): centerline when present, else computed f
 boundaries as av2-api does (both resampled to :data:`CENTERLINE_POINTS` points equally spaced by arc length,
 then averaged); successors (ids outside the map crop are dropped by the lane graph and counted);
 ``is_intersection``; ``lane_type`` VEHICLE / BIKE / BUS. Pedestrian crossings (``edge1``, ``edge2``) become
-``PED_CROSSING`` stop-line polygons (edge1, then edge2 reversed), as nuScenes stores crossings. Drivable areas
-are not used (the rasters draw lanes, not drivable area). AV2 maps have no stop lines or traffic lights.
+``PED_CROSSING`` stop-line polygons (edge1, then edge2 reversed), as nuScenes stores crossings, and the same
+polygons are the Scene's crosswalks (the map context and the BEV crosswalk channel). ``drivable_areas``
+(``area_boundary``, a ring without holes) are the Scene's drivable areas. AV2 maps have no stop lines or
+traffic lights.
 """
 
 from __future__ import annotations
@@ -156,4 +158,22 @@ def parse_crossings(path: str, data: dict[str, Any]) -> list[StopLine]:
         e2 = _points(path, record, "edge2", rec.get("edge2"), 2)
         polygon = np.concatenate([e1, e2[::-1]])
         out.append(StopLine(f"crossing-{rec.get('id', key)}", polygon, StopLineType.PED_CROSSING))
+    return out
+
+
+def parse_drivable_areas(path: str, data: dict[str, Any]) -> list[NDArray[np.float64]]:
+    """Drivable-area rings, (M, 2) world vertices, M >= 3 (absent key: none), in file order.
+
+    Raises:
+        SourceFormatError: a record without an ``area_boundary`` of at least 3 points.
+    """
+    raw = data.get("drivable_areas") or {}
+    if not isinstance(raw, dict):
+        raise SourceFormatError(path, "file", "drivable_areas", "expected an object keyed by id")
+    out = []
+    for key, rec in raw.items():
+        record = f"drivable_areas[{key}]"
+        if not isinstance(rec, dict):
+            raise SourceFormatError(path, record, "-", f"expected an object, got {type(rec).__name__}")
+        out.append(_points(path, record, "area_boundary", rec.get("area_boundary"), 3))
     return out

@@ -138,7 +138,10 @@ class NuScenesSource:
         """One scene with its rows: the split's tokens, or every dynamic vehicle."""
         ns = self._reader.load_scene(key)
         screened = screen_tracks(ns.scene.tracks, bad_quaternion=ns.bad_quaternion)
-        scene = dataclasses.replace(ns.scene, tracks=screened.tracks)
+        md = self._reader.map(ns.scene.map_name)  # cached per process; its crosswalks and drivable area
+        scene = dataclasses.replace(
+            ns.scene, tracks=screened.tracks, crosswalks=md.crosswalks, drivable_areas=md.drivable_areas
+        )
         report: dict[str, Any] | None = None
         if screened.dropped_ids:
             report = screened.report()

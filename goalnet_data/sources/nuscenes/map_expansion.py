@@ -22,6 +22,8 @@ What is read, and the rules used:
   first centerline point lies within :data:`STOP_LINE_TOLERANCE_M` of the polygon of a stop line that
   lists the light in ``traffic_light_tokens`` (the stop line a vehicle waits at before entering those
   connectors). No states: nuScenes has none, so every light reads ``LightState.UNKNOWN``.
+- **Crosswalks and drivable area**: ``ped_crossing`` and ``drivable_area`` polygons (holes bridged into one
+  ring), :mod:`goalnet_data.sources.nuscenes.map_polygons`; optional layers (absent: none).
 
 The map name is any ``<name>.json`` under ``maps/expansion/`` (not only the devkit's four). Bad input
 raises :class:`~goalnet_data.errors.SourceFormatError` naming the file, record token and field: missing
@@ -48,6 +50,7 @@ from goalnet_data.geometry.polygon import distance_to_polygon, points_in_polygon
 from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most, short
 from goalnet_data.map import LaneGraph, LaneSpec, LaneType, StopLine, StopLineType, TrafficLight
 from goalnet_data.sources.nuscenes.jsonstream import load_json
+from goalnet_data.sources.nuscenes.map_polygons import load_polygons
 from goalnet_data.sources.nuscenes.records import RecordReader
 
 logger = logging.getLogger(__name__)
@@ -98,6 +101,8 @@ class MapData:
         resolution_m: centerline resolution used for :attr:`lanes`.
         lanes_without_arclines: lanes / connectors left out for want of arcline paths (only with
             ``skip_lanes_without_arclines``).
+        crosswalks: ``ped_crossing`` polygons, (M, 2) world rings.
+        drivable_areas: ``drivable_area`` polygons, (M, 2) world rings, holes bridged in (even-odd fill).
     """
 
     name: str
@@ -112,6 +117,8 @@ class MapData:
     outgoing: Mapping[str, tuple[str, ...]]
     resolution_m: float
     lanes_without_arclines: tuple[str, ...] = ()
+    crosswalks: tuple[NDArray[np.float64], ...] = ()
+    drivable_areas: tuple[NDArray[np.float64], ...] = ()
 
 
 def available_maps(dataroot: str | Path) -> tuple[str, ...]:
@@ -372,11 +379,13 @@ def load_map(
         raise MapError(f"{path}: record -: field arcline_path_3: no lane with two or more distinct centerline points")
     stop_lines, light_lines = _stop_lines(mp)
     lights = _traffic_lights(mp, light_lines, connector_tokens, centerlines, set(graph.lane_ids))
+    crosswalks, drivable = load_polygons(path, mp.data, mp.nodes, limits)
     rep = graph.repairs
     logger.info(
-        "%s: %d lanes, %d connectors, %d stop lines, %d lights; repairs: %d dropped, %d unknown successors",
-        path, len(lane_tokens), len(connector_tokens), len(stop_lines), len(lights), len(rep.dropped_lanes),
-        rep.unknown_successors,
+        "%s: %d lanes, %d connectors, %d stop lines, %d lights, %d crosswalks, %d drivable-area polygons; "
+        "repairs: %d dropped, %d unknown successors",
+        path, len(lane_tokens), len(connector_tokens), len(stop_lines), len(lights), len(crosswalks), len(drivable),
+        len(rep.dropped_lanes), rep.unknown_successors,
     )  # fmt: skip
     return MapData(
         name=map_name,
@@ -391,6 +400,8 @@ def load_map(
         outgoing={tok: mp.outgoing(tok) for tok in lane_types},
         resolution_m=float(resolution_m),
         lanes_without_arclines=tuple(missing),
+        crosswalks=crosswalks,
+        drivable_areas=drivable,
     )
 
 

@@ -169,7 +169,9 @@ class WomdSource:
             parked=full.parked[:, steps],
             is_ego=full.is_ego,
         )
-        scene = Scene(ws.scenario_id, f"womd-{ws.scenario_id}", tracks, ws.lanes, ws.stop_lines, ws.lights)
+        scene = Scene(
+            ws.scenario_id, f"womd-{ws.scenario_id}", tracks, ws.lanes, ws.stop_lines, ws.lights, ws.crosswalks
+        )
         if cfg.targets == "all":
             targets = default_targets(scene)
         else:

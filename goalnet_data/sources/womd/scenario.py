@@ -12,7 +12,10 @@
   centred on the lane's point nearest the sign; a sign naming no lane is put on the nearest lane within
   :data:`STOP_SNAP_M`, else it is a 1 m square at the sign (constructed, like the MCAP copies: WOMD has
   sign positions, not stop lines).
-- **Crosswalks**: PED_CROSSING polygons (kept in the scene; the rasters do not draw them).
+- **Crosswalks**: PED_CROSSING stop-line polygons (the controls of the map context, as before) and the same
+  polygons as :attr:`WomdScene.crosswalks` (the Scene's crosswalks: the map context's polygons and the BEV
+  crosswalk channel). WOMD has no drivable-area polygons: its road edges are open polylines (``road_edge``,
+  not read), so the Scene's drivable areas stay empty.
 - **Signals**: ``dynamic_map_states[t].lane_states`` -> one light per signalled lane (id
   ``signal_lane_<lane>``, at its first ``stop_point``) with its state at every step: STOP / ARROW_STOP /
   FLASHING_STOP -> RED, CAUTION / ARROW_CAUTION / FLASHING_CAUTION -> YELLOW, GO / ARROW_GO -> GREEN,
@@ -86,6 +89,7 @@ class WomdScene:
         lanes: the lane graph.
         stop_lines: stop-sign and crosswalk polygons.
         lights: one light per signalled lane.
+        crosswalks: crosswalk polygons, (M >= 3, 2) world vertices.
         current_step: ``current_time_index``.
         to_predict: (A,) bool, ``tracks_to_predict``.
         of_interest: (A,) bool, ``objects_of_interest``.
@@ -101,6 +105,7 @@ class WomdScene:
     to_predict: NDArray[np.bool_]
     of_interest: NDArray[np.bool_]
     report: dict[str, Any]
+    crosswalks: tuple[NDArray[np.float64], ...] = ()
 
 
 class _Ctx:
@@ -365,5 +370,6 @@ def parse_scenario(path: str, index: int, data: bytes, limits: ScenarioLimits | 
         **counts,
     }
     return WomdScene(
-        msg.scenario_id, tracks, lanes, tuple(stops + crossings), lights, current, to_predict, of_interest, report
+        msg.scenario_id, tracks, lanes, tuple(stops + crossings), lights, current, to_predict, of_interest, report,
+        tuple(c.polygon for c in crossings),
     )

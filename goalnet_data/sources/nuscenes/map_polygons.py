@@ -1,0 +1,149 @@
+"""nuScenes map expansion ``ped_crossing`` and ``drivable_area`` -> Scene crosswalk and drivable-area polygons.
+
+- **Crosswalks**: one polygon per ``ped_crossing`` record, the exterior of its ``polygon_token``.
+- **Drivable area**: every polygon of every ``drivable_area`` record's ``polygon_tokens`` (the only
+  multi-polygon layer). Real drivable areas have holes (the non-drivable blocks inside a road network:
+  nuScenes-mini's onenorth map has 135), and :class:`~goalnet_data.scene.scene.Scene` polygons are single
+  rings, so each hole is joined to its exterior by a two-way bridge (:func:`bridge_holes`): the ring goes out
+  to the hole, around it and back the same way. Filled with the even-odd rule (OpenCV ``fillPoly``, which the
+  rasters and renders use) the bridges cancel and the ring covers the exterior minus its holes; clipping to a
+  window (Sutherland-Hodgman, :mod:`goalnet_data.map_context`) keeps that property.
+- Rings with fewer than 3 nodes (exterior or hole) are dropped; a layer missing from the file means none (the
+  lane reader does not need these layers). Dangling polygon or node tokens raise
+  :class:`~goalnet_data.errors.SourceFormatError` naming the file, record and field; the vertices of all
+  polygons together are bounded by ``InputLimits.max_map_points`` (node coordinates are checked against
+  ``max_coordinate_m`` when the map's nodes are read).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from goalnet_data.errors import SourceFormatError
+from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most
+from goalnet_data.sources.nuscenes.records import RecordReader
+
+Array = NDArray[np.float64]
+
+
+def bridge_holes(exterior: Array, holes: list[Array]) -> Array:
+    """One ring: ``exterior`` with every hole joined to it by a two-way bridge (see the module docstring).
+
+    Each hole is attached at the exterior vertex nearest its first vertex and entered at its vertex nearest
+    that exterior vertex; the ring visits the hole once around and returns along the same bridge. The even-odd
+    fill of the result is the exterior minus the holes whatever the bridges cross.
+    """
+    ext = np.asarray(exterior, dtype=np.float64).reshape(-1, 2)
+    attached: dict[int, list[Array]] = {}
+    for hole in holes:
+        h = np.asarray(hole, dtype=np.float64).reshape(-1, 2)
+        if len(h) < 3 or len(ext) == 0:
+            continue
+        i = int(np.argmin(((ext - h[0]) ** 2).sum(axis=1)))
+        k = int(np.argmin(((h - ext[i]) ** 2).sum(axis=1)))
+        attached.setdefault(i, []).append(np.concatenate([np.roll(h, -k, axis=0), h[k : k + 1], ext[i : i + 1]]))
+    if not attached:
+        return ext
+    parts: list[Array] = []
+    start = 0
+    for i in sorted(attached):
+        parts.append(ext[start : i + 1])
+        parts.extend(attached[i])
+        start = i + 1
+    parts.append(ext[start:])
+    return np.concatenate(parts)
+
+
+class _Polygons:
+    """Polygon and node lookups of one map file (exterior and holes, coordinates checked)."""
+
+    def __init__(
+        self, path: Path, data: dict[str, Any], nodes: dict[str, tuple[float, float]], limits: InputLimits
+    ) -> None:
+        self.path = str(path)
+        self.rd = RecordReader(path)
+        self.limits = limits
+        self.records: dict[str, tuple[int, dict[str, Any]]] = {}
+        for i, rec in enumerate(data.get("polygon") or []):
+            r = self.rd.obj(rec, i)
+            self.records[self.rd.str_(r, i, "token")] = (i, r)
+        self.nodes = nodes
+        self.vertices = 0
+
+    def _ring(self, token: str, field: str, node_tokens: list[str]) -> Array:
+        pts = []
+        for n in node_tokens:
+            xy = self.nodes.get(n)
+            if xy is None:
+                raise SourceFormatError(self.path, token, field, f"dangling node token {n!r}")
+            pts.append(xy)
+        return np.array(pts, dtype=np.float64).reshape(-1, 2)
+
+    def ring(self, token: str, layer: str, owner: str, *, holes: bool) -> Array | None:
+        """The polygon ``token`` as one ring (holes bridged in when ``holes``); None when it has < 3 nodes."""
+        found = self.records.get(token)
+        if found is None:
+            raise SourceFormatError(self.path, owner, f"{layer}.polygon_token", f"dangling token {token!r}")
+        i, rec = found
+        ext = self._ring(token, "exterior_node_tokens", self.rd.str_list(rec, i, "exterior_node_tokens"))
+        if len(ext) < 3:
+            return None
+        inner: list[Array] = []
+        raw_holes = (rec.get("holes") or []) if holes else []
+        if not isinstance(raw_holes, list):
+            raise SourceFormatError(self.path, token, "holes", "expected a list of {node_tokens: [...]}")
+        for j, h in enumerate(raw_holes):
+            nodes = h.get("node_tokens") if isinstance(h, dict) else None
+            if not isinstance(nodes, list) or not all(isinstance(n, str) for n in nodes):
+                raise SourceFormatError(self.path, token, f"holes[{j}].node_tokens", "expected a list of node tokens")
+            inner.append(self._ring(token, f"holes[{j}].node_tokens", nodes))
+        out = bridge_holes(ext, inner)
+        self.vertices += len(out)
+        check_at_most(self.vertices, self.limits.max_map_points, self.path, token, layer, "polygon vertices")
+        return out
+
+
+def _layer(path: Path, data: dict[str, Any], layer: str) -> list[Any]:
+    records = data.get(layer)
+    if records is None:
+        return []
+    if not isinstance(records, list):
+        raise SourceFormatError(str(path), "-", layer, "expected a JSON list")
+    return records
+
+
+def load_polygons(
+    path: Path,
+    data: dict[str, Any],
+    nodes: dict[str, tuple[float, float]],
+    limits: InputLimits = DEFAULT_LIMITS,
+) -> tuple[tuple[Array, ...], tuple[Array, ...]]:
+    """(crosswalks, drivable areas) of a parsed map expansion file, as world-frame rings (module docstring).
+
+    ``nodes`` are the file's ``node`` records, token -> (x, y), coordinates already checked against the limits.
+
+    Raises:
+        SourceFormatError: a malformed record, a dangling polygon or node token.
+        InputLimitError: more polygon vertices than ``limits.max_map_points``, a coordinate beyond the limit.
+    """
+    polys = _Polygons(path, data, nodes, limits)
+    rd = polys.rd
+    crosswalks: list[Array] = []
+    for i, rec in enumerate(_layer(path, data, "ped_crossing")):
+        r = rd.obj(rec, i)
+        ring = polys.ring(rd.str_(r, i, "polygon_token"), "ped_crossing", rd.str_(r, i, "token"), holes=False)
+        if ring is not None:
+            crosswalks.append(ring)
+    drivable: list[Array] = []
+    for i, rec in enumerate(_layer(path, data, "drivable_area")):
+        r = rd.obj(rec, i)
+        owner = rd.str_(r, i, "token")
+        for tok in rd.str_list(r, i, "polygon_tokens"):
+            ring = polys.ring(tok, "drivable_area", owner, holes=True)
+            if ring is not None:
+                drivable.append(ring)
+    return tuple(crosswalks), tuple(drivable)
