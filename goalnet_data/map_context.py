@@ -234,9 +234,9 @@ def _clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
         nxt = np.roll(out, -1, axis=0)
         v_n = np.roll(v, -1)
         cross = inside != np.roll(inside, -1)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # t is only used where the edge crosses
             t = v / (v - v_n)
-        hit = out + t[:, None] * (nxt - out)
+            hit = out + t[:, None] * (nxt - out)
         both = np.empty((len(out), 2, 2))
         both[:, 0] = out
         both[:, 1] = hit

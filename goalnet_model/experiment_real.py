@@ -1,8 +1,11 @@
 """Synthetic -> real: the real evaluation sets of the experiment, per-actor metrics and bootstrap intervals.
 
 The models trained on synthetic City 1 are evaluated on real recorded data when it is present: the
-nuScenes-mini reconstruction (prediction ``mini_val`` split) and the real MCAP logs (goalnet contract v1). A set
-whose input directory is missing is reported as absent; the experiment runs without any of them.
+nuScenes-mini reconstruction (prediction ``mini_val`` split), the raw Argoverse 2 scenario(s) (``--source av2``),
+the raw Waymo Open Motion scenarios (``--source womd``) and the real MCAP logs (goalnet contract v1). The MCAP
+set holds the AV2 and WOMD scenarios again, converted (plus CommonRoad logs), so those rows are not independent
+evidence: :attr:`RealSet.same_scenes` names the overlap and the table says so. A set whose input directory is
+missing is reported as absent; the experiment runs without any of them.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ from goalnet_model.predictor import Predictor
 log = logging.getLogger(__name__)
 
 REALDATA_ENV = "GOALNET_REALDATA"
-"""Environment variable naming a folder with ``nuscenes-mini/`` and ``mcap/``; overrides the TOML's paths."""
+"""Environment variable naming a folder with ``nuscenes-mini/``, ``av2/``, ``womd/`` and ``mcap/``; overrides the
+TOML's paths."""
 
 BOOTSTRAP_METRICS = ("min1_ade", "min5_ade", "expected_ade")
 
@@ -36,11 +40,12 @@ class RealSet:
     """One real evaluation set.
 
     Attributes:
-        key: short name (``nuscenes-mini``, ``mcap``).
+        key: short name (``nuscenes-mini``, ``av2``, ``womd``, ``mcap``).
         label: how the tables name it.
-        source: ``nuscenes`` or ``mcap``.
+        source: the ``goalnet-data build --source`` name (``nuscenes``, ``av2``, ``womd``, ``mcap``).
         path: input directory.
         build_args: extra ``goalnet-data build`` arguments.
+        same_scenes: keys of the other sets that hold (some of) the same scenes in another format.
     """
 
     key: str
@@ -48,6 +53,12 @@ class RealSet:
     source: str
     path: Path
     build_args: tuple[str, ...] = ()
+    same_scenes: tuple[str, ...] = ()
+
+    @property
+    def input_flag(self) -> str:
+        """The build flag naming the input: ``--dataroot`` (nuScenes, AV2) or ``--input`` (MCAP, WOMD)."""
+        return "--dataroot" if self.source in ("nuscenes", "av2") else "--input"
 
     @property
     def present(self) -> bool:
@@ -55,20 +66,30 @@ class RealSet:
         return self.path.is_dir()
 
 
+REAL_SPECS: tuple[tuple[str, str, str, str, tuple[str, ...], tuple[str, ...]], ...] = (
+    ("nuscenes_mini", "nuscenes-mini", "nuScenes-mini (prediction mini_val)", "nuscenes",
+     ("--version", "v1.0-mini", "--split", "prediction:mini_val"), ()),
+    ("av2", "av2", "Argoverse 2 (raw scenario files)", "av2", (), ("mcap",)),
+    ("womd", "womd", "Waymo Open Motion (raw TFRecords)", "womd", (), ("mcap",)),
+    ("mcap", "mcap", "real MCAP logs (AV2, WOMD, CommonRoad)", "mcap", (), ("av2", "womd")),
+)  # fmt: skip
+"""(``[data]`` field, key = folder name under GOALNET_REALDATA, label, source, build args, same scenes as)."""
+
+
 def real_sets(data: dict[str, Any], base: Path) -> list[RealSet]:
-    """The real sets named in an experiment's ``[data]`` (``nuscenes_mini``, ``mcap``; relative to ``base``)."""
+    """The real sets named in an experiment's ``[data]`` (``nuscenes_mini``, ``av2``, ``womd``, ``mcap``).
+
+    Paths are relative to ``base`` (the repository root); with ``GOALNET_REALDATA=DIR`` each set is
+    ``DIR/<key>`` instead. ``same_scenes`` lists only the overlapping sets that the experiment names.
+    """
     env = os.environ.get(REALDATA_ENV)
+    named = {key for field, key, *_ in REAL_SPECS if field in data}
     out: list[RealSet] = []
-    specs = (
-        ("nuscenes_mini", "nuscenes-mini", "nuScenes-mini (prediction mini_val)", "nuscenes",
-         ("--version", "v1.0-mini", "--split", "prediction:mini_val")),
-        ("mcap", "mcap", "real MCAP logs (AV2, WOMD, CommonRoad)", "mcap", ()),
-    )  # fmt: skip
-    for field, key, label, source, args in specs:
+    for field, key, label, source, args, same in REAL_SPECS:
         if field not in data:
             continue
         path = Path(env) / key if env else (base / str(data[field])).resolve()
-        out.append(RealSet(key, label, source, path, args))
+        out.append(RealSet(key, label, source, path, args, tuple(k for k in same if k in named)))
     return out
 
 
@@ -79,8 +100,8 @@ def build_real(real: RealSet, work: Path, pipeline: str) -> Path | None:
         return None
     out = work / f"real-{real.key}"
     if not (out / "manifest.json").exists():
-        flag = "--dataroot" if real.source == "nuscenes" else "--input"
-        cmd = [sys.executable, "-m", "goalnet_data.cli", "build", "--source", real.source, flag, str(real.path)]
+        cmd = [sys.executable, "-m", "goalnet_data.cli", "build", "--source", real.source, real.input_flag]
+        cmd.append(str(real.path))
         cmd += [*real.build_args, "--out", str(out), "--pipeline", pipeline, "--quiet", "--overwrite"]
         log.info("$ %s", " ".join(cmd[2:]))
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)

@@ -162,20 +162,23 @@ def _dataset_rows(data: dict[str, Path], results: Results) -> list[str]:
 
 def _real_rows(exp: Experiment, results: Results, models: Sequence[str], data: dict[str, Path]) -> list[str]:
     lines = [
-        "| real set | Method | actors | min_1 ADE [95 % CI] | min_5 ADE [95 % CI] | E[ADE] [95 % CI] | "
-        "min_1 ADE change from City 1 |",
-        "|---|---|---:|---|---|---|---:|",
+        "| real set | same scenes as | Method | actors | min_1 ADE [95 % CI] | min_5 ADE [95 % CI] | "
+        "E[ADE] [95 % CI] | min_1 ADE change from City 1 |",
+        "|---|---|---|---:|---|---|---|---:|",
     ]
-    for real in real_sets(exp.data, exp.base_dir):
+    sets = real_sets(exp.data, exp.base_dir)
+    for real in sets:
         key = f"real-{real.key}"
+        same = ", ".join(real.same_scenes) or "---"
         if key not in data:
-            lines.append(f"| {real.label} | absent (no input at `{real.path}`) | --- | --- | --- | --- | --- |")
+            absent = f"absent (no input at `{real.path}`)"
+            lines.append(f"| {real.label} | {same} | {absent} | --- | --- | --- | --- | --- |")
             continue
         for n in models:
             per_seed = [e.get(f"{key}_actors", {}) for e in results[n].values()]
             per_seed = [d for d in per_seed if d and d.get("min1_ade")]
             if not per_seed:
-                lines.append(f"| {real.label} | {n} | 0 | --- | --- | --- | --- |")
+                lines.append(f"| {real.label} | {same} | {n} | 0 | --- | --- | --- | --- |")
                 continue
             cells = []
             for metric in BOOTSTRAP_METRICS:
@@ -183,8 +186,13 @@ def _real_rows(exp: Experiment, results: Results, models: Sequence[str], data: d
                 m, lo, hi = bootstrap_ci(actors)
                 cells.append(f"{m:.2f} [{lo:.2f}, {hi:.2f}]")
             change = change_values(results[n], to=key)
-            lines.append(f"| {real.label} | {n} | {len(per_seed[0]['min1_ade'])} | " + " | ".join(cells)
+            lines.append(f"| {real.label} | {same} | {n} | {len(per_seed[0]['min1_ade'])} | " + " | ".join(cells)
                          + f" | {cell(change, 1)} % |")  # fmt: skip
+    overlap = [r for r in sets if r.same_scenes]
+    if overlap:
+        lines += ["", "Rows whose \"same scenes as\" is filled are the same recorded scenes in another format (the "
+                  "MCAP logs are converted copies of the AV2 and WOMD scenarios, plus CommonRoad logs): they are one "
+                  "piece of evidence, not independent ones."]  # fmt: skip
     return lines
 
 
