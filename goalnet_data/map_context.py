@@ -245,6 +245,10 @@ def _clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
     return out
 
 
+clip_polygon = _clip_polygon
+"""Public name of the Sutherland-Hodgman clip (``box`` = x0, x1, y0, y1), used to tile large source polygons."""
+
+
 def _quantize(xy: Array, quantum_m: float) -> F32:
     """Round to multiples of ``quantum_m`` (0: no rounding) and cast to float32."""
     out: F32 = (np.round(xy / quantum_m) * quantum_m if quantum_m > 0 else xy).astype(np.float32)

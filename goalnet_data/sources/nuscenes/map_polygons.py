@@ -7,7 +7,11 @@
   rings, so each hole is joined to its exterior by a two-way bridge (:func:`bridge_holes`): the ring goes out
   to the hole, around it and back the same way. Filled with the even-odd rule (OpenCV ``fillPoly``, which the
   rasters and renders use) the bridges cancel and the ring covers the exterior minus its holes; clipping to a
-  window (Sutherland-Hodgman, :mod:`goalnet_data.map_context`) keeps that property.
+  window (Sutherland-Hodgman, :mod:`goalnet_data.map_context`) keeps that property (it keeps every inside
+  point's winding number). A drivable-area ring wider or taller than :data:`TILE_M` is cut into the pieces
+  inside a world grid of ``TILE_M`` cells (:func:`tile_ring`, the same clip), once per map: a real map's drivable
+  area is a few rings of thousands of vertices covering the whole map, and clipping those for every row cost
+  more than the rest of the build; the tiles fill the same area.
 - Rings with fewer than 3 nodes (exterior or hole) are dropped; a layer missing from the file means none (the
   lane reader does not need these layers). Dangling polygon or node tokens raise
   :class:`~goalnet_data.errors.SourceFormatError` naming the file, record and field; the vertices of all
@@ -25,9 +29,33 @@ from numpy.typing import NDArray
 
 from goalnet_data.errors import SourceFormatError
 from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most
+from goalnet_data.map_context import clip_polygon
 from goalnet_data.sources.nuscenes.records import RecordReader
 
 Array = NDArray[np.float64]
+
+TILE_M = 128.0
+"""Grid cell of :func:`tile_ring` (the map-context window is 56 x 56 m by default)."""
+
+
+def tile_ring(ring: Array, cell_m: float = TILE_M) -> list[Array]:
+    """The ring clipped to each ``cell_m`` world grid cell its bounding box touches (pieces with >= 3 vertices).
+
+    A ring that fits in one cell's size is returned as it is. The pieces' even-odd fills together cover what
+    the ring's fill covers.
+    """
+    lo, hi = ring.min(axis=0), ring.max(axis=0)
+    if (hi - lo).max() <= cell_m:
+        return [ring]
+    out = []
+    i0, j0 = np.floor(lo / cell_m).astype(np.int64)
+    i1, j1 = np.floor(hi / cell_m).astype(np.int64)
+    for i in range(int(i0), int(i1) + 1):
+        for j in range(int(j0), int(j1) + 1):
+            piece = clip_polygon(ring, (i * cell_m, (i + 1) * cell_m, j * cell_m, (j + 1) * cell_m))
+            if len(piece) >= 3:
+                out.append(piece)
+    return out
 
 
 def bridge_holes(exterior: Array, holes: list[Array]) -> Array:
@@ -145,5 +173,5 @@ def load_polygons(
         for tok in rd.str_list(r, i, "polygon_tokens"):
             ring = polys.ring(tok, "drivable_area", owner, holes=True)
             if ring is not None:
-                drivable.append(ring)
+                drivable.extend(tile_ring(ring))
     return tuple(crosswalks), tuple(drivable)

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.geometry.polygon import points_in_polygon
 from goalnet_data.limits import InputLimits
 from goalnet_data.map_context import MapContextBuilder, MapContextConfig, _clip_polygon
 from goalnet_data.sources.nuscenes.build_source import NuScenesSource
 from goalnet_data.sources.nuscenes.map_expansion import load_map
-from goalnet_data.sources.nuscenes.map_polygons import bridge_holes, load_polygons
+from goalnet_data.sources.nuscenes.map_polygons import bridge_holes, load_polygons, tile_ring
 from tests.sources.nuscenes.nuscenes_handmade import make_dataroot
 from tests.sources.nuscenes.nuscenes_paths import REALDATA_MINI, has_realdata
 
@@ -55,6 +56,35 @@ def test_bridged_holes_fill_the_exterior_minus_the_holes() -> None:
     assert np.abs(got.astype(int) - want).sum() <= sum(4 * 21 for _ in holes)
     assert got[30, 30] == 0 and got[70, 70] == 0 and got[50, 50] == 1 and got[12, 12] == 1
     assert got.sum() < _fill(ext).sum() - 0.8 * sum(int(np.prod(h.max(0) - h.min(0))) for h in holes)
+
+
+def _inside(points: np.ndarray, rings: list[np.ndarray]) -> np.ndarray:
+    """Even-odd inside any of the rings (chunked: the test is (P, V))."""
+    out = np.zeros(len(points), dtype=bool)
+    for r in rings:
+        for k in range(0, len(points), 400):
+            out[k : k + 400] |= points_in_polygon(points[k : k + 400], r)
+    return out
+
+
+def _exterior_minus_holes(points: np.ndarray, ext: np.ndarray, holes: list[np.ndarray]) -> np.ndarray:
+    return _inside(points, [ext]) & ~_inside(points, holes) if holes else _inside(points, [ext])
+
+
+def test_tiles_of_a_large_ring_with_holes_cover_what_the_ring_covers() -> None:
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    ext = np.stack([200 + 180 * np.cos(t), 150 + 36 * np.sin(3 * t) + 120 * np.sin(t)], axis=1)
+    holes = [_square(100, 100, 150, 200), _square(250, 120, 300, 140)[::-1]]
+    ring = bridge_holes(ext, holes)
+    tiles = tile_ring(ring, 64.0)
+    assert len(tiles) > 4 and max(len(p) for p in tiles) < len(ring)
+    pts = np.random.default_rng(0).uniform([0, 0], [400, 320], (4000, 2))
+    want = _exterior_minus_holes(pts, ext, holes)
+    assert want.sum() > 1000 and (~want).sum() > 1000
+    assert np.array_equal(_inside(pts, [ring]), want)
+    assert np.array_equal(_inside(pts, tiles), want)
+    small = _square(0, 0, 50, 50)
+    assert tile_ring(small, 64.0)[0] is small
 
 
 def test_no_holes_or_degenerate_holes_leave_the_exterior_as_it_is() -> None:
@@ -178,11 +208,34 @@ def test_real_nuscenes_mini_drivable_area_has_its_holes_and_reaches_the_map_cont
     md = load_map(REALDATA_MINI, "singapore-onenorth")
     polys = {p["token"]: p for p in doc["polygon"]}
     tokens = doc["drivable_area"][0]["polygon_tokens"]
-    assert len(md.drivable_areas) == len(tokens) and md.crosswalks == ()  # this copy has no ped_crossing records
-    for ring, tok in zip(md.drivable_areas, tokens, strict=True):
+    assert len(md.drivable_areas) > len(tokens) and md.crosswalks == ()  # tiled; this copy has no ped_crossing
+    nodes = {n["token"]: (n["x"], n["y"]) for n in doc["node"]}
+    n_holes = 0
+    for tok in tokens:
         p = polys[tok]
-        holes = [h for h in p["holes"] if len(h["node_tokens"]) >= 3]
-        assert len(ring) == len(p["exterior_node_tokens"]) + sum(len(h["node_tokens"]) + 2 for h in holes)
+        ext = np.array([nodes[n] for n in p["exterior_node_tokens"]])
+        holes = [np.array([nodes[n] for n in h["node_tokens"]]) for h in p["holes"] if len(h["node_tokens"]) >= 3]
+        n_holes += len(holes)
+    assert n_holes > 100
+    # random points over the map: inside the tiles exactly where inside an exterior and outside its holes
+    pts = np.random.default_rng(1).uniform([0, 0], [1600, 2030], (3000, 2))
+    want = np.zeros(len(pts), dtype=bool)
+    for tok in tokens:
+        p = polys[tok]
+        ext = np.array([nodes[n] for n in p["exterior_node_tokens"]])
+        holes = [np.array([nodes[n] for n in h["node_tokens"]]) for h in p["holes"] if len(h["node_tokens"]) >= 3]
+        if len(ext) >= 3:
+            want |= _exterior_minus_holes(pts, ext, holes)
+    got = np.zeros(len(pts), dtype=bool)
+    for tile in md.drivable_areas:
+        lo, hi = tile.min(axis=0), tile.max(axis=0)
+        near = np.flatnonzero(((pts >= lo) & (pts <= hi)).all(axis=1))
+        got[near] |= points_in_polygon(pts[near], tile)
+    assert want.sum() > 100 and np.array_equal(got, want)
+    exteriors = np.zeros(len(pts), dtype=bool)
+    for tok in tokens:
+        exteriors |= _inside(pts, [np.array([nodes[n] for n in polys[tok]["exterior_node_tokens"]])])
+    assert exteriors.sum() > 1.1 * want.sum()  # the holes matter: without them far more would be drivable
     src = NuScenesSource(REALDATA_MINI, split="prediction:mini_val")
     ss = src.load(src.scene_keys()[0])
     scene = ss.scene
