@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from goalnet_data.shards.dataset import open_dataset
 from goalnet_model.config import ModelConfig, ModelKind
 from goalnet_model.experiment import load_experiment, model_label, parse_model_name
-from goalnet_model.experiment_real import bootstrap_ci, real_sets
+from goalnet_model.experiment_real import REALDATA_ENV, bootstrap_ci, build_real, real_sets
 from goalnet_model.experiment_report import verdict, write_report
 from goalnet_model.figures import horizon_plot
 
@@ -31,7 +32,53 @@ def test_the_committed_experiment_file_parses_and_scales() -> None:
         "GoalNet-2T (actor frame)",
     ]
     assert all(m.hidden == exp.train.model.hidden and m.residual for m in exp.models)
-    assert [r.key for r in real_sets(exp.data, exp.base_dir)] == ["nuscenes-mini", "mcap"]
+    assert [r.key for r in real_sets(exp.data, exp.base_dir)] == ["nuscenes-mini", "av2", "womd", "mcap"]
+
+
+def test_real_set_discovery_sources_flags_and_overlap(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(REALDATA_ENV, raising=False)
+    exp = load_experiment(TOML)
+    sets = {r.key: r for r in real_sets(exp.data, exp.base_dir)}
+    assert {k: (r.source, r.input_flag) for k, r in sets.items()} == {
+        "nuscenes-mini": ("nuscenes", "--dataroot"),
+        "av2": ("av2", "--dataroot"),
+        "womd": ("womd", "--input"),
+        "mcap": ("mcap", "--input"),
+    }
+    assert sets["av2"].path == (ROOT.parent / "shared" / "realdata" / "av2").resolve()
+    assert sets["mcap"].same_scenes == ("av2", "womd") and sets["womd"].same_scenes == ("mcap",)
+    assert sets["nuscenes-mini"].same_scenes == ()
+    only = {k: v for k, v in exp.data.items() if k not in ("mcap", "womd")}  # overlap only with named sets
+    assert {r.key: r.same_scenes for r in real_sets(only, exp.base_dir)} == {"nuscenes-mini": (), "av2": ()}
+
+
+def test_real_sets_follow_the_env_override_and_absent_ones_are_not_built(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "real" / "av2").mkdir(parents=True)
+    monkeypatch.setenv(REALDATA_ENV, str(tmp_path / "real"))
+    exp = load_experiment(TOML)
+    sets = {r.key: r for r in real_sets(exp.data, exp.base_dir)}
+    assert {k: r.path for k, r in sets.items()} == {k: tmp_path / "real" / k for k in sets}
+    assert [k for k, r in sets.items() if r.present] == ["av2"]
+    for key in ("nuscenes-mini", "womd", "mcap"):
+        assert build_real(sets[key], tmp_path / "work", "goalnet-paper") is None
+    assert not (tmp_path / "work").exists()
+
+
+@pytest.mark.realdata
+@pytest.mark.skipif(not (ROOT.parent / "shared" / "realdata" / "av2").is_dir(), reason="realdata absent")
+def test_real_av2_and_womd_sets_build_through_the_experiments_command(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv(REALDATA_ENV, raising=False)
+    exp = load_experiment(TOML)
+    sets = {r.key: r for r in real_sets(exp.data, exp.base_dir)}
+    for key in ("av2", "womd"):
+        assert sets[key].present
+        out = build_real(sets[key], tmp_path, "goalnet-paper")
+        assert out == tmp_path / f"real-{key}" and (out / "manifest.json").is_file()
+        assert open_dataset(str(out)).manifest.eval_eligible_rows > 0
 
 
 def test_parse_model_name() -> None:
@@ -128,6 +175,9 @@ def test_report_has_every_table_and_marks_absent_real_data(tmp_path: Path, toy_s
     assert "| GoalNet-1T | 2.01 ± 0.01 | 2.10 ± 0.00 | 4.5 ± 0.5 % |" in text  # Table 4
     assert "best min_1 ADE, City 1 (Table 2) | GoalNet-1T 2.01 ± 0.01 m | GoalNet-2T 2.21 ± 0.01 m" in text
     assert "| holds |" in text and "absent (no input at" in text
+    assert "| Argoverse 2 (raw scenario files) | mcap | absent (no input at" in text
+    assert "| Waymo Open Motion (raw TFRecords) | mcap | absent (no input at" in text
+    assert "| real MCAP logs (AV2, WOMD, CommonRoad) | av2, womd | " in text and "not independent ones" in text
     assert "no rollout edges hurts min_1 ADE, turning (Table 3) | GoalNet-2T" in text
     assert (tmp_path / "experiment-cities-fig4-ate.png").stat().st_size > 1000
     assert (tmp_path / "experiment-cities.json").exists()
