@@ -231,9 +231,9 @@ def _clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
         inside = v <= 0 if keep_below else v >= 0
         if inside.all():
             continue
-        nxt = np.roll(out, -1, axis=0)
-        v_n = np.roll(v, -1)
-        cross = inside != np.roll(inside, -1)
+        nxt = np.concatenate([out[1:], out[:1]])
+        v_n = np.concatenate([v[1:], v[:1]])
+        cross = inside != np.concatenate([inside[1:], inside[:1]])
         with np.errstate(divide="ignore", invalid="ignore"):  # t is only used where the edge crosses
             t = v / (v - v_n)
             hit = out + t[:, None] * (nxt - out)
@@ -286,7 +286,6 @@ class MapContextBuilder:
         self.polygon_bbox = np.array(
             [np.concatenate([p.min(axis=0), p.max(axis=0)]) for p, _ in self.polygons], dtype=np.float64
         ).reshape(-1, 4)
-        self.polygon_extent = np.array([_extent(p) for p, _ in self.polygons], dtype=np.float64)
         self.lights: tuple[TrafficLight, ...] = scene.traffic_lights
         self._light_lanes = [
             np.array([lanes.index_of[i] for i in light.lane_ids if i in lanes.index_of], dtype=np.int64)
@@ -398,16 +397,14 @@ class MapContextBuilder:
         kinds: list[int] = []
         counts = np.zeros(len(pose), dtype=np.int64)
         if self.polygons and len(pose):
-            # a vectorized bounding-box bound of the per-vertex test below (never stricter): most pairs end here
+            # Sutherland-Hodgman output lies in the polygon's convex hull (so its bounding box) and in the window
+            # (within reach_m of the pose): a polygon whose box is farther than reach_m clips to nothing
             bb = self.polygon_bbox
             dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
             dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)
-            near = dx * dx + dy * dy <= (self.reach_m + self.polygon_extent[None, :]) ** 2
+            near = dx * dx + dy * dy <= self.reach_m**2
             for r, g in zip(*np.nonzero(near), strict=True):  # row-major: rows in order, polygons in scene order
                 poly, kind = self.polygons[g]
-                d = poly - pose[r, :2]
-                if np.hypot(d[:, 0], d[:, 1]).min() > self.reach_m + self.polygon_extent[g]:
-                    continue
                 clipped = _clip_polygon(_to_actor(poly, np.broadcast_to(pose[r], (len(poly), 3))), self.box)
                 if len(clipped) >= 3:
                     polys.append(clipped)
@@ -429,11 +426,6 @@ class MapContextBuilder:
 def quantize(xy: Array, config: MapContextConfig) -> F32:
     """Coordinates as the map context stores them (rounded to ``config.quantum_m``, float32)."""
     return _quantize(np.asarray(xy, dtype=np.float64), config.quantum_m)
-
-
-def _extent(poly: Array) -> float:
-    """Diameter bound of a polygon (its bounding-box diagonal)."""
-    return float(np.hypot(*(poly.max(axis=0) - poly.min(axis=0))))
 
 
 # --- reading ----------------------------------------------------------------------------------------------------
