@@ -8,10 +8,10 @@
   to the hole, around it and back the same way. Filled with the even-odd rule (OpenCV ``fillPoly``, which the
   rasters and renders use) the bridges cancel and the ring covers the exterior minus its holes; clipping to a
   window (Sutherland-Hodgman, :mod:`goalnet_data.map_context`) keeps that property (it keeps every inside
-  point's winding number). A drivable-area ring wider or taller than :data:`TILE_M` is cut into the pieces
-  inside a world grid of ``TILE_M`` cells (:func:`tile_ring`, the same clip), once per map: a real map's drivable
-  area is a few rings of thousands of vertices covering the whole map, and clipping those for every row cost
-  more than the rest of the build; the tiles fill the same area.
+  point's winding number). A drivable-area ring wider or taller than :data:`TILE_M` is cut into pieces no
+  larger than that (:func:`tile_ring`, halving with the same clip), once per map: a real map's drivable area is
+  a few rings of thousands of vertices covering the whole map, and clipping those for every row cost more than
+  the rest of the build; the pieces fill the same area.
 - Rings with fewer than 3 nodes (exterior or hole) are dropped; a layer missing from the file means none (the
   lane reader does not need these layers). Dangling polygon or node tokens raise
   :class:`~goalnet_data.errors.SourceFormatError` naming the file, record and field; the vertices of all
@@ -38,23 +38,41 @@ TILE_M = 256.0
 """Grid cell of :func:`tile_ring` (the map-context window is 56 x 56 m by default)."""
 
 
-def tile_ring(ring: Array, cell_m: float = TILE_M) -> list[Array]:
-    """The ring clipped to each ``cell_m`` world grid cell its bounding box touches (pieces with >= 3 vertices).
+TILE_MIN_VERTICES = 64
+"""A piece with at most this many vertices is not cut further (clipping it per row is already cheap)."""
 
-    A ring that fits in one cell's size is returned as it is. The pieces' even-odd fills together cover what
-    the ring's fill covers.
+MAX_BRIDGE_WORK = 50_000_000
+"""Bound on (exterior vertices searched) x (holes) when choosing bridge ends (a coarser search beyond it)."""
+
+
+def tile_ring(ring: Array, cell_m: float = TILE_M, min_vertices: int = TILE_MIN_VERTICES) -> list[Array]:
+    """The ring cut into pieces no wider or taller than ``cell_m`` (or of at most ``min_vertices`` vertices).
+
+    Pieces are halved at the middle of their longer side, recursively, with the same clip as the map context;
+    each half keeps every inside point's winding number, so the pieces' even-odd fills together cover what the
+    ring's fill covers. Work is about (vertices) x log2(extent / cell_m), whatever the coordinates (a ring
+    spanning 1e8 m is cut about 40 times deep, not into 1e11 cells). A ring that needs no cut is returned as it is.
     """
-    lo, hi = ring.min(axis=0), ring.max(axis=0)
-    if (hi - lo).max() <= cell_m:
-        return [ring]
-    out = []
-    i0, j0 = np.floor(lo / cell_m).astype(np.int64)
-    i1, j1 = np.floor(hi / cell_m).astype(np.int64)
-    for i in range(int(i0), int(i1) + 1):
-        for j in range(int(j0), int(j1) + 1):
-            piece = clip_polygon(ring, (i * cell_m, (i + 1) * cell_m, j * cell_m, (j + 1) * cell_m))
-            if len(piece) >= 3:
-                out.append(piece)
+    out: list[Array] = []
+    todo = [ring]
+    inf = float("inf")
+    while todo:
+        piece = todo.pop()
+        lo, hi = piece.min(axis=0), piece.max(axis=0)
+        size = hi - lo
+        if size.max() <= cell_m or len(piece) <= min_vertices:
+            out.append(piece)
+            continue
+        axis = int(np.argmax(size))
+        mid = float(lo[axis] + size[axis] / 2)
+        if axis == 0:
+            halves = ((-inf, mid, -inf, inf), (mid, inf, -inf, inf))
+        else:
+            halves = ((-inf, inf, -inf, mid), (-inf, inf, mid, inf))
+        for box in reversed(halves):
+            half = clip_polygon(piece, box)
+            if len(half) >= 3:
+                todo.append(half)
     return out
 
 
@@ -67,11 +85,13 @@ def bridge_holes(exterior: Array, holes: list[Array]) -> Array:
     """
     ext = np.asarray(exterior, dtype=np.float64).reshape(-1, 2)
     attached: dict[int, list[Array]] = {}
+    stride = max(1, len(ext) * len(holes) // MAX_BRIDGE_WORK)  # 1 on real maps; any vertex is correct
+    candidates = ext[::stride]
     for hole in holes:
         h = np.asarray(hole, dtype=np.float64).reshape(-1, 2)
         if len(h) < 3 or len(ext) == 0:
             continue
-        i = int(np.argmin(((ext - h[0]) ** 2).sum(axis=1)))
+        i = stride * int(np.argmin(((candidates - h[0]) ** 2).sum(axis=1)))
         k = int(np.argmin(((h - ext[i]) ** 2).sum(axis=1)))
         attached.setdefault(i, []).append(np.concatenate([np.roll(h, -k, axis=0), h[k : k + 1], ext[i : i + 1]]))
     if not attached:
@@ -129,10 +149,9 @@ class _Polygons:
             if not isinstance(nodes, list) or not all(isinstance(n, str) for n in nodes):
                 raise SourceFormatError(self.path, token, f"holes[{j}].node_tokens", "expected a list of node tokens")
             inner.append(self._ring(token, f"holes[{j}].node_tokens", nodes))
-        out = bridge_holes(ext, inner)
-        self.vertices += len(out)
+        self.vertices += len(ext) + sum(len(h) + 2 for h in inner)  # the bridged ring's size, checked first
         check_at_most(self.vertices, self.limits.max_map_points, self.path, token, layer, "polygon vertices")
-        return out
+        return bridge_holes(ext, inner)
 
 
 def _layer(path: Path, data: dict[str, Any], layer: str) -> list[Any]:

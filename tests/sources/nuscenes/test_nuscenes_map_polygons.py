@@ -76,15 +76,25 @@ def test_tiles_of_a_large_ring_with_holes_cover_what_the_ring_covers() -> None:
     ext = np.stack([200 + 180 * np.cos(t), 150 + 36 * np.sin(3 * t) + 120 * np.sin(t)], axis=1)
     holes = [_square(100, 100, 150, 200), _square(250, 120, 300, 140)[::-1]]
     ring = bridge_holes(ext, holes)
-    tiles = tile_ring(ring, 64.0)
+    tiles = tile_ring(ring, 64.0, 0)  # cut by size only
     assert len(tiles) > 4 and max(len(p) for p in tiles) < len(ring)
     pts = np.random.default_rng(0).uniform([0, 0], [400, 320], (4000, 2))
     want = _exterior_minus_holes(pts, ext, holes)
     assert want.sum() > 1000 and (~want).sum() > 1000
     assert np.array_equal(_inside(pts, [ring]), want)
     assert np.array_equal(_inside(pts, tiles), want)
+    assert max(float(np.ptp(p, axis=0).max()) for p in tiles) <= 64.0
     small = _square(0, 0, 50, 50)
     assert tile_ring(small, 64.0)[0] is small
+
+
+def test_tiling_a_ring_spanning_the_coordinate_limit_is_bounded() -> None:
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    ring = bridge_holes(np.stack([9e7 * np.cos(t), 9e7 * np.sin(t)], axis=1), [_square(-5, -5, 5, 5)])
+    tiles = tile_ring(ring)  # a grid of 256 m cells would be 1e11 cells; halving stops at 64 vertices
+    assert 1 < len(tiles) < 200 and all(len(p) >= 3 for p in tiles)
+    pts = np.array([[0.0, 0.0], [20.0, 0.0], [1e7, 1e7], [9.5e7, 0.0]])
+    assert _inside(pts, tiles).tolist() == [False, True, True, False]
 
 
 def test_no_holes_or_degenerate_holes_leave_the_exterior_as_it_is() -> None:
