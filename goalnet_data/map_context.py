@@ -245,6 +245,39 @@ def _clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
     return out
 
 
+def clip_polygons(verts: Array, offsets: IntArray, box: tuple[float, float, float, float]) -> tuple[Array, IntArray]:
+    """:func:`_clip_polygon` of many polygons at once: (V, 2) vertices, (P + 1,) offsets -> the same for the clips.
+
+    Polygon p is ``verts[offsets[p]:offsets[p + 1]]``; each result is what :func:`_clip_polygon` returns for it
+    (the same arithmetic, element by element; empty when nothing is left).
+    """
+    x0, x1, y0, y1 = box
+    out, off = verts, np.asarray(offsets, dtype=np.int64)
+    for axis, limit, keep_below in ((0, x1, True), (0, x0, False), (1, y1, True), (1, y0, False)):
+        if len(out) == 0:
+            break
+        sizes = np.diff(off)
+        owner = np.repeat(np.arange(len(sizes)), sizes)
+        nxt_i = np.arange(1, len(out) + 1)
+        last = off[1:][sizes > 0] - 1
+        nxt_i[last] = off[:-1][sizes > 0]  # each polygon's last vertex is followed by its first
+        v = out[:, axis] - limit
+        inside = v <= 0 if keep_below else v >= 0
+        nxt = out[nxt_i]
+        cross = inside != inside[nxt_i]
+        with np.errstate(divide="ignore", invalid="ignore"):  # t is only used where the edge crosses
+            t = v / (v - v[nxt_i])
+            hit = out + t[:, None] * (nxt - out)
+        both = np.empty((len(out), 2, 2))
+        both[:, 0] = out
+        both[:, 1] = hit
+        keep = np.stack([inside, cross], axis=1)
+        out = both[keep]
+        new_sizes = np.bincount(owner, weights=keep.sum(axis=1), minlength=len(sizes)).astype(np.int64)
+        off = np.concatenate([[0], np.cumsum(new_sizes)]).astype(np.int64)
+    return out, off
+
+
 clip_polygon = _clip_polygon
 """Public name of the Sutherland-Hodgman clip (``box`` = x0, x1, y0, y1), used to tile large source polygons."""
 
@@ -286,6 +319,9 @@ class MapContextBuilder:
         self.polygon_bbox = np.array(
             [np.concatenate([p.min(axis=0), p.max(axis=0)]) for p, _ in self.polygons], dtype=np.float64
         ).reshape(-1, 4)
+        self.polygon_points = np.concatenate([p for p, _ in self.polygons]) if self.polygons else np.zeros((0, 2))
+        self.polygon_offsets = np.concatenate([[0], np.cumsum([len(p) for p, _ in self.polygons])]).astype(np.int64)
+        self.polygon_kind = np.array([k for _, k in self.polygons], dtype=np.int8)
         self.lights: tuple[TrafficLight, ...] = scene.traffic_lights
         self._light_lanes = [
             np.array([lanes.index_of[i] for i in light.lane_ids if i in lanes.index_of], dtype=np.int64)
@@ -393,25 +429,28 @@ class MapContextBuilder:
         }
 
     def _polygon_columns(self, pose: Array) -> dict[str, pa.Array]:
-        polys: list[Array] = []
-        kinds: list[int] = []
-        counts = np.zeros(len(pose), dtype=np.int64)
-        if self.polygons and len(pose):
+        n_rows = len(pose)
+        if self.polygons and n_rows:
             # Sutherland-Hodgman output lies in the polygon's convex hull (so its bounding box) and in the window
             # (within reach_m of the pose): a polygon whose box is farther than reach_m clips to nothing
             bb = self.polygon_bbox
             dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
             dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)
-            near = dx * dx + dy * dy <= self.reach_m**2
-            for r, g in zip(*np.nonzero(near), strict=True):  # row-major: rows in order, polygons in scene order
-                poly, kind = self.polygons[g]
-                clipped = _clip_polygon(_to_actor(poly, np.broadcast_to(pose[r], (len(poly), 3))), self.box)
-                if len(clipped) >= 3:
-                    polys.append(clipped)
-                    kinds.append(kind)
-                    counts[r] += 1
-        vert_counts = np.array([len(p) for p in polys], dtype=np.int64)
-        verts = np.concatenate(polys) if polys else np.zeros((0, 2))
+            row, poly = np.nonzero(dx * dx + dy * dy <= self.reach_m**2)  # row-major: rows, then scene order
+        else:
+            row = poly = np.zeros(0, np.int64)
+        sizes = self.polygon_offsets[poly + 1] - self.polygon_offsets[poly]
+        pair = np.repeat(np.arange(len(row)), sizes)
+        vert = np.arange(len(pair)) - np.repeat(np.cumsum(sizes) - sizes, sizes) + self.polygon_offsets[poly[pair]]
+        local = _to_actor(self.polygon_points[vert], pose[row[pair]])
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        verts, offsets = clip_polygons(local, offsets, self.box)
+        counts_per_pair = np.diff(offsets)
+        keep = counts_per_pair >= 3
+        verts = verts[np.repeat(keep, counts_per_pair)]
+        vert_counts = counts_per_pair[keep]
+        kinds = self.polygon_kind[poly[keep]]
+        counts = np.bincount(row[keep], minlength=n_rows)
         inner = pa.ListArray.from_arrays(
             pa.array(np.concatenate([[0], np.cumsum(vert_counts)]).astype(np.int32)),
             pa.FixedSizeListArray.from_arrays(pa.array(_quantize(verts, self.config.quantum_m).reshape(-1)), 2),
@@ -419,7 +458,7 @@ class MapContextBuilder:
         ro = pa.array(np.concatenate([[0], np.cumsum(counts)]).astype(np.int32))
         return {
             "map_polygon_xy": pa.ListArray.from_arrays(ro, inner),
-            "map_polygon_kind": pa.ListArray.from_arrays(ro, pa.array(np.array(kinds, dtype=np.int8))),
+            "map_polygon_kind": pa.ListArray.from_arrays(ro, pa.array(kinds.astype(np.int8))),
         }
 
 

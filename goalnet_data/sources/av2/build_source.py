@@ -39,7 +39,7 @@ from goalnet_data.sources.registry import input_fingerprint
 
 log = logging.getLogger(__name__)
 
-SOURCE_VERSION = "1.0.0"
+SOURCE_VERSION = "1.1.0"  # 1.1.0: crosswalk and drivable-area polygons in the Scene
 TARGETS = ("all", "scored", "focal")
 ANCHORS = ("current", "first")
 

@@ -131,6 +131,7 @@ class NuScenesSource:
             "scenes": len(self._infos()),
             "maps": sorted({info.map_name for info in self._infos()}),
             "map_expansion": "1.3",
+            "map_polygons": "ped_crossing, drivable_area",  # read since adapter 1.1 (changes the fingerprint)
             "inputs_sha256": input_fingerprint(self.input_files()),
         }
 

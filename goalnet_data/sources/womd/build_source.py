@@ -36,7 +36,7 @@ from goalnet_data.sources.womd.tfrecord import DEFAULT_MAX_RECORD_BYTES, RecordR
 
 log = logging.getLogger(__name__)
 
-SOURCE_VERSION = "1.0.0"
+SOURCE_VERSION = "1.1.0"  # 1.1.0: crosswalk and drivable-area polygons in the Scene
 TARGETS = ("all", "predict", "interest")
 
 
