@@ -34,7 +34,7 @@ from goalnet_data.sources.nuscenes.records import RecordReader
 
 Array = NDArray[np.float64]
 
-TILE_M = 256.0
+TILE_M = 128.0
 """Grid cell of :func:`tile_ring` (the map-context window is 56 x 56 m by default)."""
 
 

@@ -91,7 +91,7 @@ def test_tiles_of_a_large_ring_with_holes_cover_what_the_ring_covers() -> None:
 def test_tiling_a_ring_spanning_the_coordinate_limit_is_bounded() -> None:
     t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
     ring = bridge_holes(np.stack([9e7 * np.cos(t), 9e7 * np.sin(t)], axis=1), [_square(-5, -5, 5, 5)])
-    tiles = tile_ring(ring)  # a grid of 256 m cells would be 1e11 cells; halving stops at 64 vertices
+    tiles = tile_ring(ring)  # a grid of 128 m cells would be 5e11 cells; halving stops at 64 vertices
     assert 1 < len(tiles) < 200 and all(len(p) >= 3 for p in tiles)
     pts = np.array([[0.0, 0.0], [20.0, 0.0], [1e7, 1e7], [9.5e7, 0.0]])
     assert _inside(pts, tiles).tolist() == [False, True, True, False]
