@@ -19,6 +19,7 @@ nuscenes_writer = pytest.importorskip("goalnet_data.sources.synthetic.nuscenes_w
 nuscenes_source = pytest.importorskip("goalnet_data.sources.nuscenes.build_source")
 
 SKIP = {"scene_id", "sample_id", "split", "frame_index", "goal_rasters", "map_lane_light"}
+POLYGONS = {"map_polygon_xy", "map_polygon_kind"}  # the nuScenes map has crosswalks / drivable area, MCAP none
 LIGHT_CHANNELS = 5  # raster channels 5..7 are light states: the MCAP logs carry the simulated ones
 
 
@@ -56,8 +57,9 @@ def test_mcap_of_a_world_builds_the_samples_of_its_nuscenes_build(world: Path) -
     assert len(a) > 50 and a.keys() == b.keys()
     for k, ra in a.items():
         rb = b[k]
-        bad = [c for c in ra if c not in SKIP and not close(ra[c], rb[c])]
+        bad = [c for c in ra if c not in SKIP | POLYGONS and not close(ra[c], rb[c])]
         assert not bad, (k, bad)
+        assert rb["map_polygon_xy"] == [] and rb["map_polygon_kind"] == []
         ga, gb = np.asarray(ra["goal_rasters"]), np.asarray(rb["goal_rasters"])
         assert ga.shape == gb.shape
         if ga.size:
@@ -68,6 +70,8 @@ def test_mcap_of_a_world_builds_the_samples_of_its_nuscenes_build(world: Path) -
     assert lit_a == lit_b
     # per-lane light states likewise: UNKNOWN everywhere in the nuScenes build, the simulated states in the MCAP one
     assert all(v == 0 for r in a.values() for v in r["map_lane_light"])
+    # the polygons only the nuScenes map expansion carries (the MCAP lane-map contract has no such layer)
+    assert {k for r in a.values() for k in r["map_polygon_kind"]} == {0, 1}
     assert lit_b > 0, "the test world must have traffic lights near its actors"
     assert any(v != 0 for r in b.values() for v in r["map_lane_light"])
 
