@@ -28,9 +28,15 @@ INF_ALLOWED = frozenset({"goal_max_cross_track_m"})
 """Float columns where the schema gives ``+inf`` a meaning."""
 
 
-def _flat(array: pa.Array | pa.ChunkedArray) -> tuple[NDArray[np.generic], NDArray[np.int64]]:
-    """Leaf values of a (nested list) column and the row each belongs to."""
-    arr = array.combine_chunks() if isinstance(array, pa.ChunkedArray) else array
+def _leaves(arr: pa.Array) -> pa.Array:
+    """The leaf values of a (nested list) array, only the rows' (zero-copy: offsets and slices are followed)."""
+    while pa.types.is_fixed_size_list(arr.type) or pa.types.is_list(arr.type):
+        arr = arr.flatten()
+    return arr
+
+
+def _leaf_row(arr: pa.Array, leaf: int) -> int:
+    """The row of ``arr`` holding leaf value ``leaf`` (only called for a failure: it builds the row map)."""
     rows = np.arange(len(arr), dtype=np.int64)
     while pa.types.is_fixed_size_list(arr.type) or pa.types.is_list(arr.type):
         if pa.types.is_fixed_size_list(arr.type):
@@ -38,7 +44,26 @@ def _flat(array: pa.Array | pa.ChunkedArray) -> tuple[NDArray[np.generic], NDArr
         else:
             rows = np.repeat(rows, np.diff(arr.offsets.to_numpy().astype(np.int64)))
         arr = arr.flatten()
-    return arr.to_numpy(zero_copy_only=False), rows
+    return int(rows[leaf])
+
+
+def _first_nonfinite(array: pa.Array | pa.ChunkedArray, inf_allowed: bool) -> tuple[int, float] | None:
+    """(row, value) of the first NaN / inf leaf of a float column (``+inf`` passes with ``inf_allowed``), or None.
+
+    Chunk by chunk and without the row map (built only for a failure): the check runs on every row of a build.
+    """
+    chunks = array.chunks if isinstance(array, pa.ChunkedArray) else [array]
+    row0 = 0
+    for chunk in chunks:
+        v = np.asarray(_leaves(chunk).to_numpy(zero_copy_only=False))
+        ok = np.isfinite(v)
+        if inf_allowed:
+            ok |= v == np.inf
+        if not ok.all():
+            k = int(np.argmax(~ok))
+            return row0 + _leaf_row(chunk, k), float(v[k])
+        row0 += len(chunk)
+    return None
 
 
 def _leaf_type(t: pa.DataType) -> pa.DataType:
@@ -59,23 +84,24 @@ def check_rows(table: pa.Table, limits: InputLimits = DEFAULT_LIMITS) -> None:
     for field in table.schema:
         if not pa.types.is_floating(_leaf_type(field.type)):
             continue
-        values, rows = _flat(table.column(field.name))
-        v = np.asarray(values, dtype=np.float64)
-        ok = np.isfinite(v)
-        if field.name in INF_ALLOWED:
-            ok |= v == np.inf
-        if not ok.all():
-            k = int(np.argmax(~ok))
-            _fail(table, int(rows[k]), field.name, float(v[k]), "not a finite number")
+        bad = _first_nonfinite(table.column(field.name), field.name in INF_ALLOWED)
+        if bad is not None:
+            _fail(table, bad[0], field.name, bad[1], "not a finite number")
     size_max, speed_max = limits.max_size_m, limits.max_speed_mps
     for name in ("length_m", "width_m"):
         _range(table, name, _column(table, name), None, 0.0, size_max, open_low=True)
     _range(table, "speed_mps", _column(table, "speed_mps"), None, 0.0, speed_max)
-    valid = np.asarray(_flat(table.column("neighbors_valid"))[0], dtype=bool).reshape(table.num_rows, -1)
-    size = np.asarray(_flat(table.column("neighbors_size"))[0], dtype=np.float64).reshape(*valid.shape, 2)
+    valid = np.asarray(_leaf_values(table, "neighbors_valid"), dtype=bool).reshape(table.num_rows, -1)
+    size = np.asarray(_leaf_values(table, "neighbors_size"), dtype=np.float64).reshape(*valid.shape, 2)
     _range(table, "neighbors_size", size, valid[..., None], 0.0, size_max, open_low=True)
-    speed = np.asarray(_flat(table.column("neighbors_speed"))[0], dtype=np.float64).reshape(valid.shape)
+    speed = np.asarray(_leaf_values(table, "neighbors_speed"), dtype=np.float64).reshape(valid.shape)
     _range(table, "neighbors_speed", speed, valid, 0.0, speed_max)
+
+
+def _leaf_values(table: pa.Table, name: str) -> NDArray[np.generic]:
+    """A fixed-size tensor column's leaf values, all rows in order."""
+    parts = [np.asarray(_leaves(c).to_numpy(zero_copy_only=False)) for c in table.column(name).chunks]
+    return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def _column(table: pa.Table, name: str) -> NDArray[np.float64]:

@@ -103,3 +103,42 @@ def test_neighbour_sizes_are_checked_only_in_valid_slots(table: pa.Table) -> Non
     empty = int(np.argmin(valid[:, 0])) if not valid[:, 0].all() else None
     if empty is not None:  # an empty slot holds 0 by convention: not a size
         check_rows(_with(table, "neighbors_size", empty, 0.0))
+
+
+@pytest.mark.parametrize("name", ["goal_paths_xy", "goal_rasters", "neighbors_past_xy", "future_xy"])
+def test_the_failing_row_is_named_in_any_chunk_of_a_ragged_or_nested_column(table: pa.Table, name: str) -> None:
+    """Several record batches (a scene's rows come in chunks), a NaN in one row of a later chunk: that row is named."""
+    goals = np.asarray(table.column("num_goals").to_numpy())
+    with_goals = np.flatnonzero(goals > 0) if name.startswith("goal_") else np.arange(table.num_rows)
+    row = int(with_goals[len(with_goals) // 2 + 1])
+    split = row - 1  # the row lands in the second of three chunks
+    col = table.column(name).combine_chunks()
+    leaves = col
+    while pa.types.is_list(leaves.type) or pa.types.is_fixed_size_list(leaves.type):
+        leaves = leaves.flatten()
+    before = col.slice(0, row)
+    while pa.types.is_list(before.type) or pa.types.is_fixed_size_list(before.type):
+        before = before.flatten()
+    values = np.asarray(leaves.to_numpy()).copy()
+    values[len(before)] = np.nan  # the first leaf of `row`
+    bad_leaves = pa.array(values, type=leaves.type)
+    rebuilt = _rebuild(col, bad_leaves)
+    bad = table.set_column(table.schema.get_field_index(name), table.schema.field(name), rebuilt)
+    chunked = pa.Table.from_batches(
+        [b for part in (bad.slice(0, split), bad.slice(split, 3), bad.slice(split + 3)) for b in part.to_batches()]
+    )
+    assert chunked.column(name).num_chunks >= 3
+    with pytest.raises(PhysicalValueError, match=f"field {name}") as info:
+        check_rows(chunked)
+    msg = str(info.value)
+    assert f"sample {table.column('sample_id')[row].as_py()}:" in msg
+    assert f"actor {table.column('actor_id')[row].as_py()}:" in msg
+
+
+def _rebuild(col: pa.Array, leaves: pa.Array) -> pa.Array:
+    """``col``'s nesting (offsets, list sizes) around new leaf values (col unsliced, no nulls)."""
+    if pa.types.is_fixed_size_list(col.type):
+        return pa.FixedSizeListArray.from_arrays(_rebuild(col.values, leaves), col.type.list_size)
+    if pa.types.is_list(col.type):
+        return pa.ListArray.from_arrays(col.offsets, _rebuild(col.values, leaves))
+    return leaves
