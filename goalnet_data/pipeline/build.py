@@ -127,19 +127,33 @@ def process_scene(
     source: SceneSource, pipeline: PipelineConfig, key: str
 ) -> tuple[str, bytes | None, dict[str, int], str, dict[str, Any] | None]:
     """Worker: (key, Arrow stream bytes or None, stats counters, error message, ingest report)."""
+    key, table, counters, error, report = process_scene_table(source, pipeline, key)
+    return key, None if table is None else _serialize(table), counters, error, report
+
+
+def process_scene_table(
+    source: SceneSource, pipeline: PipelineConfig, key: str
+) -> tuple[str, pa.Table | None, dict[str, int], str, dict[str, Any] | None]:
+    """:func:`process_scene` with the table itself: for the build's own process (no IPC round trip)."""
     try:
         loaded = source.load(key)
         table, stats = scene_table(loaded, pipeline)
     except (GoalnetError, ValueError) as exc:
         return key, None, {}, f"{type(exc).__name__}: {exc}", None
-    return key, _serialize(table), stats.to_dict(), "", loaded.report
+    return key, table, stats.to_dict(), "", loaded.report
 
 
 def _results(
     keys: list[str], source: SceneSource, pipeline: PipelineConfig, workers: int, engine: Engine | None
 ) -> Iterator[Any]:
-    """Scene results in key order, from ``engine`` (default: the local pool of ``workers``)."""
-    return (engine or LocalEngine(workers)).map_scenes(process_scene, keys, source, pipeline)
+    """Scene results in key order, from ``engine`` (default: the local pool of ``workers``).
+
+    In this process (the local engine with one worker) the tables come back as they are; from other
+    processes as Arrow IPC bytes. The shards are the same bytes either way (the writer re-chunks the rows).
+    """
+    eng = engine or LocalEngine(workers)
+    in_process = isinstance(eng, LocalEngine) and eng.workers <= 1
+    return eng.map_scenes(process_scene_table if in_process else process_scene, keys, source, pipeline)
 
 
 # --- parent side ------------------------------------------------------------------------------------------
@@ -328,7 +342,7 @@ def _build_locked(
                 current.skipped.append({"input": key, "reason": error})
                 bar.update(0)
                 continue
-            table = _deserialize(data)
+            table = data if isinstance(data, pa.Table) else _deserialize(data)
             current.add(key, table, BuildStats.from_dict(counters))
             bar.update(table.num_rows)
             if current.rows >= pipeline.build.shard_max_rows:

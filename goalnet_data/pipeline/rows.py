@@ -15,7 +15,14 @@ from goalnet_data.map_context import MapContextBuilder, quantize
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.scene import Scene
 from goalnet_data.shards import schema as S
-from goalnet_data.shards.tensors import fixed_tensor, ragged_tensor
+from goalnet_data.shards.tensors import (
+    bool_array,
+    fixed_tensor,
+    numeric_array,
+    ragged_tensor,
+    string_array,
+    string_lists,
+)
 
 _F32 = pa.float32()
 
@@ -71,31 +78,31 @@ def feature_rows(
     fut_ok = f.future_valid
     last = f.future_xy[:, -1] - st.xy
     displacement = np.where(fut_ok[:, -1], np.hypot(last[:, 0], last[:, 1]), 0.0)
-    lane_ids = pa.array([g.lane_ids_of(p, scene.lanes) for p in range(g.num_paths)], type=pa.list_(pa.string()))
+    lane_ids = string_lists([g.lane_ids_of(p, scene.lanes) for p in range(g.num_paths)])
     names = [AgentCategory(int(c)).name for c in tracks.category[f.agents]]
     po = g.path_offsets
     nb_hist = actor_from_world(f.neighbors_history_xy.reshape(n, -1, 2), pose).reshape(f.neighbors_history_xy.shape)
     nb_past_ok = f.neighbors_history_valid[:, :, :-1]
     nb_past = np.where(nb_past_ok[..., None], nb_hist[:, :, :-1] - nb_xy[:, :, None], 0.0)
     columns: dict[str, pa.Array] = {
-        "scene_id": pa.array([scene.scene_id] * n, pa.string()),
-        "sample_id": pa.array(list(sample_ids), pa.string()),
-        "actor_id": pa.array(tracks.ids[f.agents].tolist(), pa.string()),
-        "timestamp_us": pa.array(np.asarray(f.timestamps_us, dtype=np.int64)),
-        "map_name": pa.array([scene.map_name] * n, pa.string()),
-        "split": pa.array([split] * n, pa.string()),
-        "frame_index": pa.array(np.asarray(f.frames, dtype=np.int32)),
+        "scene_id": string_array([scene.scene_id] * n),
+        "sample_id": string_array(list(sample_ids)),
+        "actor_id": string_array([str(i) for i in tracks.ids[f.agents].tolist()]),
+        "timestamp_us": numeric_array(np.asarray(f.timestamps_us, dtype=np.int64), pa.int64()),
+        "map_name": string_array([scene.map_name] * n),
+        "split": string_array([split] * n),
+        "frame_index": numeric_array(np.asarray(f.frames, dtype=np.int32), pa.int32()),
         "world_from_actor": fixed_tensor(pose, pa.float64()),
-        "category": pa.array(tracks.category[f.agents].astype(np.int8)),
-        "category_name": pa.array(names, pa.string()),
-        "length_m": pa.array(st.length.astype(np.float32)),
-        "width_m": pa.array(st.width.astype(np.float32)),
-        "speed_mps": pa.array(st.speed.astype(np.float32)),
+        "category": numeric_array(tracks.category[f.agents].astype(np.int8), pa.int8()),
+        "category_name": string_array(names),
+        "length_m": numeric_array(st.length.astype(np.float32), _F32),
+        "width_m": numeric_array(st.width.astype(np.float32), _F32),
+        "speed_mps": numeric_array(st.speed.astype(np.float32), _F32),
         "velocity_xy": fixed_tensor(_rotate(st.velocity, st.yaw).astype(np.float32), _F32),
         "acceleration_xy": fixed_tensor(_rotate(st.acceleration, st.yaw).astype(np.float32), _F32),
-        "yaw_rate_rps": pa.array(st.yaw_rate.astype(np.float32)),
-        "velocity_valid": pa.array(st.velocity_valid),
-        "acceleration_valid": pa.array(st.acceleration_valid),
+        "yaw_rate_rps": numeric_array(st.yaw_rate.astype(np.float32), _F32),
+        "velocity_valid": bool_array(st.velocity_valid),
+        "acceleration_valid": bool_array(st.acceleration_valid),
         "history_xy": fixed_tensor(
             np.where(f.history_valid[..., None], actor_from_world(f.history_xy, pose), 0.0).astype(np.float32), _F32
         ),
@@ -112,22 +119,22 @@ def feature_rows(
         "neighbors_valid": fixed_tensor(nb.valid, pa.bool_()),
         "neighbors_past_xy": fixed_tensor(quantize(nb_past, f.map_context), _F32),
         "neighbors_past_valid": fixed_tensor(nb_past_ok, pa.bool_()),
-        "num_goals": pa.array(np.diff(po).astype(np.int32)),
-        "goals_capped": pa.array(np.asarray(g.capped, dtype=bool)),
+        "num_goals": numeric_array(np.diff(po).astype(np.int32), pa.int32()),
+        "goals_capped": bool_array(np.asarray(g.capped, dtype=bool)),
         "goal_paths_xy": ragged_tensor(actor_from_world(g.points, path_pose).astype(np.float32), po, _F32),
         "goal_paths_valid": ragged_tensor(g.valid, po, pa.bool_()),
         "goal_path_length_m": ragged_tensor(g.length_m.astype(np.float32), po, _F32),
-        "goal_lane_ids": pa.ListArray.from_arrays(pa.array(po.astype(np.int32)), lane_ids),
+        "goal_lane_ids": pa.ListArray.from_arrays(numeric_array(po.astype(np.int32), pa.int32()), lane_ids),
         "goal_rasters": ragged_tensor(f.rasters, po, _F32),
         "goal_rollouts_ac": ragged_tensor(f.rollout_ac.astype(np.float32), po, _F32),
         "future_ac": ragged_tensor(f.future_ac.astype(np.float32), po, _F32),
         "goal_max_cross_track_m": ragged_tensor(f.labels.max_cross_track_m.astype(np.float32), po, _F32),
         "goal_followed": ragged_tensor(f.labels.followed, po, pa.bool_()),
         "target_probs": ragged_tensor(f.labels.target_probs.astype(np.float32), f.labels.target_offsets, _F32),
-        "is_parked": pa.array(np.asarray(parked, dtype=bool)),
-        "has_full_future": pa.array(fut_ok.all(axis=1)),
-        "future_displacement_m": pa.array(displacement.astype(np.float32)),
-        "label_valid": pa.array(f.labels.label_valid),
+        "is_parked": bool_array(np.asarray(parked, dtype=bool)),
+        "has_full_future": bool_array(np.asarray(fut_ok.all(axis=1), dtype=bool)),
+        "future_displacement_m": numeric_array(displacement.astype(np.float32), _F32),
+        "label_valid": bool_array(f.labels.label_valid),
     }
     columns.update(map_context_builder(scene, f.map_context).columns(pose, f.timestamps_us))
     schema = S.arrow_schema()
