@@ -29,7 +29,8 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
-from goalnet_data.render import context_reader
+from goalnet_data.map_context import MapContextBatch, map_context_batch
+from goalnet_data.render import has_map_context
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.shards.dataset import ShardDataset
 
@@ -108,14 +109,17 @@ class DiagnosticCounts:
     """Per scene, each moving vehicle's distance to its nearest local lane centerline (inf: none in the window)."""
 
     def add(
-        self, table: pa.Table | pa.RecordBatch, contexts: Sequence[Any] | Callable[[int], Any] | None = None
+        self,
+        table: pa.Table | pa.RecordBatch,
+        contexts: Sequence[Any] | Callable[[int], Any] | MapContextBatch | None = None,
     ) -> None:
         """Count a batch of rows (shard columns).
 
         Args:
             table: the rows.
-            contexts: their map contexts, as a sequence or a ``row -> MapContext`` reader (only the moving
-                vehicles' are read); None: no map context.
+            contexts: their map contexts, as a sequence, a ``row -> MapContext`` reader (only the moving
+                vehicles' are read) or the table's :class:`MapContextBatch` (all rows at once,
+                :func:`nearest_lane_distances`); None: no map context.
         """
         if table.num_rows == 0:
             return
@@ -140,9 +144,14 @@ class DiagnosticCounts:
         if contexts is None:
             return
         self.map_rows += table.num_rows
-        read = contexts if callable(contexts) else contexts.__getitem__
-        for i in np.flatnonzero(moving).tolist():
-            self.lane_distance_m.setdefault(str(scene_ids[i]), []).append(nearest_lane_m(read(i).lane_xy))
+        rows = np.flatnonzero(moving)
+        if isinstance(contexts, MapContextBatch):
+            distances = nearest_lane_distances(contexts, rows).tolist()
+        else:
+            read = contexts if callable(contexts) else contexts.__getitem__
+            distances = [nearest_lane_m(read(i).lane_xy) for i in rows.tolist()]
+        for i, d in zip(rows.tolist(), distances, strict=True):
+            self.lane_distance_m.setdefault(str(scene_ids[i]), []).append(d)
 
     def findings(self, thresholds: Thresholds | None = None, search_radius_m: float = 2.0) -> list[Finding]:
         """The warnings these counts call for (an empty list: nothing suspicious)."""
@@ -298,12 +307,60 @@ def nearest_lane_m(lanes: Iterable[NDArray[np.float32]]) -> float:
     return best
 
 
+def nearest_lane_distances(batch: MapContextBatch, rows: NDArray[np.integer]) -> NDArray[np.float64]:
+    """:func:`nearest_lane_m` of each of ``rows`` of a :class:`MapContextBatch`, without a loop over rows.
+
+    The same float64 arithmetic per segment as :func:`nearest_lane_m` (its values exactly), then minima per lane
+    and per row: a lane of one point counts as that point, an empty lane as nothing, a row without lanes is inf.
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    out = np.full(len(rows), np.inf)
+    if not len(rows):
+        return out
+    lane_off = np.asarray(batch.lane_offsets, dtype=np.int64)
+    pt_off = np.asarray(batch.lane_point_offsets, dtype=np.int64)
+    lanes_per_row = lane_off[rows + 1] - lane_off[rows]
+    lanes = _ranges(lane_off[rows], lanes_per_row)  # the selected rows' lanes, in row order
+    owner = np.repeat(np.arange(len(rows)), lanes_per_row)  # position in ``rows`` of each of those lanes
+    n_pts = pt_off[lanes + 1] - pt_off[lanes]
+    pts = np.asarray(batch.lane_points, dtype=np.float64).reshape(-1, 2)
+    single = n_pts == 1
+    if single.any():
+        p = pts[pt_off[lanes[single]]]
+        np.fmin.at(out, owner[single], np.hypot(p[:, 0], p[:, 1]))
+    multi = n_pts >= 2
+    if multi.any():
+        n_seg = n_pts[multi] - 1
+        start = _ranges(pt_off[lanes[multi]], n_seg)  # first point of every segment
+        a, b = pts[start], pts[start + 1]
+        ab = b - a
+        t = np.clip(-(a * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
+        closest = a + t[:, None] * ab
+        np.fmin.at(out, np.repeat(owner[multi], n_seg), np.hypot(closest[:, 0], closest[:, 1]))
+    return out
+
+
+def _ranges(starts: NDArray[np.int64], counts: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``concatenate([arange(s, s + c) for s, c in zip(starts, counts)])`` without the loop."""
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    first = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    out: NDArray[np.int64] = first + np.arange(total, dtype=np.int64)
+    return out
+
+
+def _contexts(table: pa.Table) -> MapContextBatch | None:
+    """The table's map context as flat arrays (None: a shard without map context columns)."""
+    return map_context_batch(table) if has_map_context(table.column_names) else None
+
+
 def diagnose_tables(tables: Iterable[pa.Table | pa.RecordBatch]) -> DiagnosticCounts:
     """Counts over tables of shard rows (their map context used when present)."""
     counts = DiagnosticCounts()
     for t in tables:
         table = t if isinstance(t, pa.Table) else pa.Table.from_batches([t])
-        counts.add(table, context_reader(table))
+        counts.add(table, _contexts(table))
     return counts
 
 
@@ -325,7 +382,7 @@ def diagnose_dataset(dataset: ShardDataset) -> DiagnosticCounts:
             reader = pa.ipc.open_file(fh, options=options)
             for b in range(reader.num_record_batches):
                 table = pa.Table.from_batches([reader.get_batch(b)])
-                counts.add(table, context_reader(table))
+                counts.add(table, _contexts(table))
     return counts
 
 

@@ -121,3 +121,67 @@ def test_real_nuscenes_mini_zero_goals_are_parked_cars(tmp_path: Path) -> None:
     s = counts.summary()
     assert s["parked_flagged_rows"] == 0
     assert s["zero_goal_by_cause"]["standing vehicles (speed < 0.5 m/s)"] > 0.9 * s["zero_goal_rows"]
+
+
+def _context_table() -> pa.Table:
+    """Real shard rows with map context (a toy scene through the build's scene_table)."""
+    from goalnet_data.pipeline.build import scene_table
+    from goalnet_data.pipeline.config import PipelineConfig
+    from goalnet_data.pipeline.source import SourceScene, default_targets
+    from goalnet_data.testing import toy_scene
+
+    scene = toy_scene(num_agents=6, num_frames=20)
+    ids = tuple(f"s@{t}" for t in scene.tracks.timestamps_us)
+    table, _ = scene_table(SourceScene(scene, ids, default_targets(scene), "train"), PipelineConfig())
+    return table
+
+
+def test_vectorized_lane_distances_equal_nearest_lane_m_exactly() -> None:
+    from goalnet_data.diagnostics import nearest_lane_distances
+    from goalnet_data.map_context import map_context_batch, map_context_from_table
+
+    table = _context_table()
+    batch = map_context_batch(table)
+    rows = np.arange(table.num_rows)
+    fast = nearest_lane_distances(batch, rows)
+    slow = [nearest_lane_m(map_context_from_table(table, int(i)).lane_xy) for i in rows]
+    assert np.isfinite(fast).any() and fast.tolist() == slow
+    picked = np.array([table.num_rows - 1, 0, 2])  # any subset, any order
+    assert nearest_lane_distances(batch, picked).tolist() == [slow[i] for i in picked.tolist()]
+    assert nearest_lane_distances(batch, np.zeros(0, np.int64)).shape == (0,)
+
+
+def test_vectorized_lane_distances_on_one_point_empty_and_missing_lanes() -> None:
+    from goalnet_data.diagnostics import nearest_lane_distances
+    from goalnet_data.map_context import map_context_batch
+
+    batch = map_context_batch(_context_table())
+    lanes = [  # row 0: a one-point lane and a 2-segment lane; row 1: no lanes; row 2: an empty lane, a one-point one
+        np.array([[3.0, 4.0]], np.float32),
+        np.array([[-10.0, 1.0], [10.0, 1.0], [10.0, 9.0]], np.float32),
+        np.zeros((0, 2), np.float32),
+        np.array([[0.0, -7.0]], np.float32),
+    ]
+    hand = dataclasses.replace(
+        batch,
+        lane_points=np.vstack(lanes),
+        lane_point_offsets=np.array([0, 1, 4, 4, 5], dtype=np.int64),
+        lane_offsets=np.array([0, 2, 2, 4], dtype=np.int64),
+    )
+    got = nearest_lane_distances(hand, np.array([0, 1, 2])).tolist()
+    assert got == [nearest_lane_m(lanes[:2]), float("inf"), nearest_lane_m(lanes[2:])]
+    assert got[0] == 1.0 and got[2] == 7.0
+
+
+def test_diagnose_tables_reads_the_map_context_of_every_moving_vehicle() -> None:
+    from goalnet_data.diagnostics import diagnose_tables
+    from goalnet_data.map_context import map_context_from_table
+
+    table = _context_table()
+    counts = diagnose_tables(table.to_batches(max_chunksize=7))
+    speed = np.asarray(table.column("speed_mps").to_numpy())
+    vehicle = np.isin(np.asarray(table.column("category").to_numpy()), [c.value for c in AgentCategory if c.is_vehicle])
+    moving = np.flatnonzero(vehicle & (speed >= 1.0))
+    assert len(moving) and counts.map_rows == table.num_rows
+    expect = [nearest_lane_m(map_context_from_table(table, int(i)).lane_xy) for i in moving.tolist()]
+    assert [d for ds in counts.lane_distance_m.values() for d in ds] == expect
