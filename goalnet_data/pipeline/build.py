@@ -152,8 +152,14 @@ def _results(
     processes as Arrow IPC bytes. The shards are the same bytes either way (the writer re-chunks the rows).
     """
     eng = engine or LocalEngine(workers)
-    in_process = isinstance(eng, LocalEngine) and eng.workers <= 1
-    return eng.map_scenes(process_scene_table if in_process else process_scene, keys, source, pipeline)
+    fn = process_scene_table if _in_process(workers, engine) else process_scene
+    return eng.map_scenes(fn, keys, source, pipeline)
+
+
+def _in_process(workers: int, engine: Engine | None) -> bool:
+    """Whether the scenes are computed in this process (the local engine with one worker: no fork, no IPC)."""
+    eng = engine or LocalEngine(workers)
+    return isinstance(eng, LocalEngine) and eng.workers <= 1
 
 
 # --- parent side ------------------------------------------------------------------------------------------
@@ -314,6 +320,7 @@ def _build_locked(
     mine = owned(out, existing.files if existing is not None else ())
     refuse_foreign(out, mine)
     writer = DatasetWriter(out, fingerprint, pipeline, description)
+    writer.background_writes = _in_process(workers, engine)  # a pool forks: no writer thread beside it
     if existing is not None or overwrite:
         remove_owned(out, mine)
         writer.journal.clear()

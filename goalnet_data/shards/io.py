@@ -10,6 +10,7 @@ import hashlib
 import json
 import os
 import tempfile
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -78,9 +79,16 @@ class ShardFileWriter:
     The last batch may be shorter. Memory stays at one batch plus the table being added; the file is published
     atomically by :meth:`close`. The batch boundaries depend only on the concatenated rows, never on how they
     were added, so identical rows give byte-identical files.
+
+    With ``background``, the compression and writing of the full batches run on one writer thread while the
+    caller computes the next rows (zstd releases the GIL): at most one table's batches are in flight, their
+    order is kept, and a write error is raised by the next :meth:`add` or by :meth:`close`. Only for a
+    process that does not fork while writing (the build uses it when it computes the scenes itself).
     """
 
-    def __init__(self, path: str | Path, schema: pa.Schema, batch_rows: int, zstd_level: int) -> None:
+    def __init__(
+        self, path: str | Path, schema: pa.Schema, batch_rows: int, zstd_level: int, background: bool = False
+    ) -> None:
         """Open a temporary file beside ``path``."""
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -94,11 +102,13 @@ class ShardFileWriter:
         self._batch_rows = batch_rows
         self._buffer: list[pa.Table] = []
         self._buffered = 0
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="shard-writer") if background else None
+        self._pending: Future[None] | None = None
         self.rows = 0
         self.batches = 0
 
     def add(self, table: pa.Table) -> None:
-        """Append rows; full batches are compressed and written right away."""
+        """Append rows; full batches are compressed and written right away (or handed to the writer thread)."""
         if table.num_rows == 0:
             return
         self._buffer.append(table)
@@ -107,11 +117,28 @@ class ShardFileWriter:
         if self._buffered >= self._batch_rows:
             merged = pa.concat_tables(self._buffer).combine_chunks()
             full = (merged.num_rows // self._batch_rows) * self._batch_rows
-            for start in range(0, full, self._batch_rows):
-                self._write(merged.slice(start, self._batch_rows))
+            self._emit([merged.slice(start, self._batch_rows) for start in range(0, full, self._batch_rows)])
             rest = merged.slice(full)
             self._buffer = [rest] if rest.num_rows else []
             self._buffered = rest.num_rows
+
+    def _emit(self, tables: list[pa.Table]) -> None:
+        """Write ``tables`` in order: now, or on the writer thread after the previous hand-over is done."""
+        if self._pool is None:
+            self._write_all(tables)
+            return
+        self._wait()
+        self._pending = self._pool.submit(self._write_all, tables)
+
+    def _wait(self) -> None:
+        """Let the writer thread finish its tables; its error (a full disk) is raised here."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def _write_all(self, tables: list[pa.Table]) -> None:
+        for t in tables:
+            self._write(t)
 
     def _write(self, table: pa.Table) -> None:
         for batch in table.combine_chunks().to_batches(max_chunksize=self._batch_rows):
@@ -121,8 +148,10 @@ class ShardFileWriter:
     def close(self) -> int:
         """Write the rest, fsync and rename into place; returns the file size in bytes."""
         if self._buffered:
-            self._write(pa.concat_tables(self._buffer))
+            self._emit([pa.concat_tables(self._buffer)])
         self._buffer, self._buffered = [], 0
+        self._wait()
+        self._stop()
         self._writer.close()
         self._sink.close()
         with open(self._tmp, "rb+") as fh:
@@ -130,8 +159,19 @@ class ShardFileWriter:
         os.replace(self._tmp, self.path)
         return self.path.stat().st_size
 
+    def _stop(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
     def abort(self) -> None:
         """Drop the temporary file (even when closing it fails, e.g. on a full disk)."""
+        try:
+            self._wait()
+        except Exception:  # the writer thread's error: the file is dropped either way
+            pass
+        finally:
+            self._stop()
         try:
             self._writer.close()
         except (pa.ArrowException, OSError):

@@ -135,6 +135,8 @@ class DatasetWriter:
         self.journal = BuildJournal(out)
         self.records: list[ShardRecord] = []
         self.trailing: OpenShard | None = None
+        self.background_writes = False
+        """Compress and write shard batches on a writer thread (only where this process does not fork)."""
 
     def resumable(self) -> list[ShardRecord]:
         """Sidecars of an unfinished build with this fingerprint whose shards check out, in order (a prefix)."""
@@ -171,7 +173,13 @@ class DatasetWriter:
         self.journal.record(shard_rel(index))
         self.journal.record(sidecar_rel(index))
         opts = self.pipeline.build
-        writer = ShardFileWriter(self.out / shard_rel(index), S.arrow_schema(), opts.record_batch_rows, opts.zstd_level)
+        writer = ShardFileWriter(
+            self.out / shard_rel(index),
+            S.arrow_schema(),
+            opts.record_batch_rows,
+            opts.zstd_level,
+            background=self.background_writes,
+        )
         return OpenShard(self.out, index, writer)
 
     def publish(self, shard: OpenShard) -> None:
