@@ -33,16 +33,30 @@ def _rotate(vec: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.fl
     return np.stack([c * vec[:, 0] + s * vec[:, 1], -s * vec[:, 0] + c * vec[:, 1]], axis=-1)
 
 
-_BUILDER: list[tuple[Scene, MapContextConfig, MapContextBuilder]] = []
-"""The last scene's prepared map (a build calls :func:`feature_rows` many times per scene)."""
+_MAP_FIELDS = ("lanes", "stop_lines", "traffic_lights", "crosswalks", "drivable_areas")
+"""The Scene fields a :class:`MapContextBuilder` is made from (its constructor reads nothing else)."""
+
+_BUILDERS: list[tuple[tuple[object, ...], MapContextConfig, MapContextBuilder]] = []
+"""Recent prepared maps, newest last: a build calls :func:`feature_rows` many times per scene, and the scenes of
+one map share its objects (the sources cache a map), so its lanes are resampled once per process, not per scene."""
+
+_MAX_BUILDERS = 4
 
 
 def map_context_builder(scene: Scene, config: MapContextConfig) -> MapContextBuilder:
-    """The scene's :class:`MapContextBuilder`, reused while the same scene object is being written."""
-    if _BUILDER and _BUILDER[0][0] is scene and _BUILDER[0][1] == config:
-        return _BUILDER[0][2]
+    """The :class:`MapContextBuilder` of ``scene``'s map, reused while the same map objects come back.
+
+    Reuse is by identity of every map field (``_MAP_FIELDS``) and an equal config, so a reused builder is the
+    one the constructor would make for this scene; the cache holds those objects, so their ids stay unique.
+    """
+    key = tuple(getattr(scene, name) for name in _MAP_FIELDS)
+    for i, (k, cfg, builder) in enumerate(_BUILDERS):
+        if cfg == config and all(a is b for a, b in zip(k, key, strict=True)):
+            _BUILDERS.append(_BUILDERS.pop(i))
+            return builder
     builder = MapContextBuilder(scene, config)
-    _BUILDER[:] = [(scene, config, builder)]
+    _BUILDERS.append((key, config, builder))
+    del _BUILDERS[:-_MAX_BUILDERS]
     return builder
 
 
