@@ -12,8 +12,6 @@ from __future__ import annotations
 import sys
 from typing import IO, Any
 
-from tqdm import tqdm
-
 LOG_INTERVAL_S = 5.0
 """Off a TTY: seconds between progress lines."""
 
@@ -62,6 +60,8 @@ def progress_bar(
         initial: already done (a resumed build).
         stream: where to write (default: ``sys.stderr`` at call time).
     """
+    from tqdm import tqdm  # here, not at import: the command line starts without it (about 0.1 s)
+
     out = sys.stderr if stream is None else stream
     tty = bool(getattr(out, "isatty", lambda: False)())
     common: dict[str, Any] = {
@@ -120,16 +120,21 @@ class Progress:
         self.done = done
         self.samples = 0
         self.enabled = enabled and total > 0
-        self._bar = progress_bar(total, "build", "scenes", enabled=self.enabled, initial=done, stream=stream)
+        self._bar = (
+            progress_bar(total, "build", "scenes", enabled=True, initial=done, stream=stream) if self.enabled else None
+        )
 
     def update(self, samples: int) -> None:
         """One more scene with ``samples`` rows."""
         self.done += 1
         self.samples += samples
+        if self._bar is None:
+            return
         elapsed = max(self._bar.format_dict.get("elapsed", 0.0), 1e-9)
         self._bar.set_postfix_str(f"{self.samples:,} samples, {self.samples / elapsed:,.0f} samples/s", refresh=False)
         advance(self._bar)
 
     def close(self) -> None:
         """Final line."""
-        self._bar.close()
+        if self._bar is not None:
+            self._bar.close()
