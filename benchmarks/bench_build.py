@@ -7,6 +7,10 @@ Every build runs in a fresh process with thread pools pinned to 1. Reported (med
 - the ladder map (``ladder_dataroot.py``: a ladder of crossovers, 2^3 to 2^4 goal paths per starting lane, and
   a 62.8 m roundabout), 1 worker (target >= 1,500/s);
 - process start plus map load for the embedded dataset (target <= 1 s), and the whole CLI build of it;
+- the whole CLI build of the ``--scenes`` dataset with 1 worker (``cli_workers_1``: process start, table
+  reading, build and the post-build diagnostics, which the in-process figures above leave out);
+- whether the shards are byte-identical (sha256) between our 1- and 2-worker builds and, with a reference,
+  to the reference's shards for every dataset (``shards_identical``);
 - nuscenes-devkit extracting the same goal paths and past/future (``devkit_goal_extraction.py``, in the
   devkit's own virtualenv) the tuned way and the tutorial way, and our ratios to them (targets >= 3x, >= 80x);
 - with ``--reference-repo DIR`` (e.g. a checkout of main), every goalnet measurement again with that code,
@@ -22,6 +26,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -85,6 +90,20 @@ def start_and_map_load(repo: Path) -> float:
     return wall
 
 
+def cli_build(repo: Path, dataroot: Path, out: Path, version: str) -> tuple[float, int, int]:
+    """A whole ``goalnet-data build`` process, 1 worker: (wall seconds, max RSS MB, rows)."""
+    cmd = [sys.executable, "-m", "goalnet_data.cli", "build", "--source", "nuscenes", "--dataroot", str(dataroot),
+           "--version", version, "--out", str(out), "--workers", "1", "--no-progress"]  # fmt: skip
+    wall, rss, _ = run_measured(cmd, cwd=repo)
+    rows = json.loads((out / "manifest.json").read_text())["rows"]
+    return wall, rss, int(rows)
+
+
+def shard_hashes(out: Path) -> list[str]:
+    """sha256 of each shard file of a built dataset, in shard order."""
+    return [hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted((out / "shards").glob("*.arrow"))]
+
+
 def cli_build_embedded(repo: Path, out: Path) -> float:
     cmd = [sys.executable, "-m", "goalnet_data.cli", "build", "--source", "nuscenes", "--out", str(out),
            "--workers", "1", "--no-progress"]  # fmt: skip
@@ -120,7 +139,8 @@ def main() -> None:
     p.add_argument("--devkit-python", default=str(ROOT / ".venv-devkit" / "bin" / "python"))
     p.add_argument("--devkit-limit", type=int, default=300, help="samples for the tuned devkit reference")
     p.add_argument("--tutorial-limit", type=int, default=40, help="samples for the tutorial devkit reference")
-    p.add_argument("--skip", nargs="*", default=[], choices=["workers2", "memory", "ladder", "startup", "devkit"])
+    p.add_argument("--skip", nargs="*", default=[],
+                   choices=["workers2", "memory", "ladder", "startup", "devkit", "cli"])  # fmt: skip
     p.add_argument("--json", help="write results here")
     a = p.parse_args()
     repos = {"ours": ROOT}
@@ -154,6 +174,8 @@ def main() -> None:
             plan.append(("half_scenes_workers_1", lambda r, o: build(r, half, o, 1, a.version)))
         if "ladder" not in a.skip:
             plan.append(("ladder_workers_1", lambda r, o: build(r, ladder, o, 1, a.version)))
+        if "cli" not in a.skip:
+            plan.append(("cli_workers_1", lambda r, o: cli_build(r, full, o, a.version)))
         if "startup" not in a.skip:
             plan.append(("start_and_map_load_s", lambda r, o: start_and_map_load(r)))
             plan.append(("cli_build_embedded_s", lambda r, o: cli_build_embedded(r, o)))
@@ -163,7 +185,7 @@ def main() -> None:
         for name in repos:
             res = result[name]
             s: dict[str, Any] = {}
-            for key in ("workers_1", "workers_2", "ladder_workers_1", "half_scenes_workers_1"):
+            for key in ("workers_1", "workers_2", "ladder_workers_1", "half_scenes_workers_1", "cli_workers_1"):
                 if key in res:
                     runs = res[key]
                     s[key] = {
@@ -178,7 +200,7 @@ def main() -> None:
             summary[name] = s
         if "reference" in repos:
             ratios = {}
-            for key in ("workers_1", "workers_2", "ladder_workers_1"):
+            for key in ("workers_1", "workers_2", "ladder_workers_1", "cli_workers_1"):
                 if key in result["ours"]:
                     per_round = [
                         (o[2] / o[0]) / (r[2] / r[0])
@@ -186,6 +208,19 @@ def main() -> None:
                     ]
                     ratios[f"{key}_speedup"] = median(per_round)
             summary["ours_vs_reference"] = ratios
+        identical: dict[str, bool] = {}
+        if "workers_2" in result["ours"]:
+            identical["ours_1_vs_2_workers"] = shard_hashes(tmp / "workers_1-ours-0") == shard_hashes(
+                tmp / "workers_2-ours-0"
+            )
+        if "reference" in repos:
+            for key in ("workers_1", "workers_2", "half_scenes_workers_1", "ladder_workers_1", "cli_workers_1"):
+                if key in result["ours"]:
+                    ours_h = shard_hashes(tmp / f"{key}-ours-0")
+                    identical[f"{key}_ours_vs_reference"] = bool(ours_h) and ours_h == shard_hashes(
+                        tmp / f"{key}-reference-0"
+                    )
+        summary["shards_identical"] = identical
         ours = summary["ours"]["workers_1"]["samples_per_s"]
         if "devkit" not in a.skip and Path(a.devkit_python).exists():
             tuned = devkit(a.devkit_python, full, a.version, a.devkit_limit, "tuned")
