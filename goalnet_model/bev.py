@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from goalnet_data.map.controls import LightState
 from goalnet_data.map.lane_graph import LaneType
-from goalnet_data.map_context import ControlKind, MapContextBatch, PolygonKind, clip_segments, map_context_batch
+from goalnet_data.map_context import ControlKind, MapContextBatch, PolygonKind, map_context_batch
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.tensors import to_numpy
 from goalnet_model.config import LEGACY_BEV_CHANNELS, BevChannel, BevConfig
@@ -119,6 +119,7 @@ def bev_rasters(
 
 _LINE_STEP_PX = 1.0  # lines are sampled every pixel (consecutive samples are 8-connected after rounding)
 _AREA_STEP_PX = 0.7  # boxes on a lattice this fine: every pixel a box covers holds a sample (0.7 < 1 / sqrt 2)
+_MAX_BOX_M = 100.0  # boxes longer or wider than this are not drawn
 _HISTORY_FADE = np.linspace(0.2, 1.0, S.HISTORY_POINTS, dtype=np.float32)  # oldest .. current
 _LIGHT_CHANNEL = {
     LightState.RED.value: BevChannel.RED_LIGHT,
@@ -139,65 +140,122 @@ _POLYGON_CHANNEL = {
 
 
 class _Canvas:
-    """A (B, C, P, P) float32 image written through flat indices."""
+    """A (B, C, P, P) float32 image written through flat indices, with one spare image after it.
+
+    Samples that fall off the image get the index of the spare image's first pixel (:attr:`trash`), so every
+    sample array keeps its length and order (no filtering pass), and channel ``c`` is written through the view
+    ``flat[c * P * P:]``, so a channel costs no index arithmetic either.
+    """
 
     def __init__(self, cfg: BevConfig, rows: int) -> None:
         self.cfg = cfg
-        self.p = cfg.size_px
+        self.p = p = cfg.size_px
         self.c = len(BevChannel)
-        self.image = np.zeros((rows, self.c, self.p, self.p), dtype=np.float32)
-        self.flat = self.image.reshape(-1)
+        self.plane = p * p
+        self.buffer = np.zeros((rows + 1, self.c, p, p), dtype=np.float32)
+        self.image = self.buffer[:rows]
+        self.flat = self.buffer.reshape(-1)
+        self.trash = rows * self.c * self.plane
         res = cfg.resolution_m
         # actor-frame extent of the image with a pixel of margin: lines are clipped to it before sampling
         self.box = (
-            cfg.ahead_m - (self.p + 1) * res,
+            cfg.ahead_m - (p + 1) * res,
             cfg.ahead_m + res,
-            -(self.p / 2 + 1) * res,
-            (self.p / 2 + 1) * res,
+            -(p / 2 + 1) * res,
+            (p / 2 + 1) * res,
         )
-
-    def pixels(self, xy: NDArray[np.floating], b: NDArray[np.integer]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """(S, 2) points of rows (S,) -> flat channel-0 index of the points on the image, and which points they are."""
-        return self.pixels_xy(xy[:, 0], xy[:, 1], b)
-
-    def pixels_xy(
-        self, x: NDArray[np.floating], y: NDArray[np.floating], b: NDArray[np.integer]
-    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """:meth:`pixels` with the coordinates as two (S,) arrays."""
-        res, p = self.cfg.resolution_m, self.p
         # floor(v) = int(v + p) - p for v > -p; values further out land outside the image either way
-        r = np.float32(self.cfg.ahead_m / res + 0.5 + p) - np.asarray(x, np.float32) * np.float32(1 / res)
-        c = np.float32(p / 2 + 0.5 + p) - np.asarray(y, np.float32) * np.float32(1 / res)
-        ri = np.clip(r, 0, 3 * p).astype(np.int64) - p
-        ci = np.clip(c, 0, 3 * p).astype(np.int64) - p
-        keep = np.flatnonzero((ri.view(np.uint64) < p) & (ci.view(np.uint64) < p))
-        pix = (b[keep].astype(np.int64) * (self.c * p) + ri[keep]) * p + ci[keep]
-        return pix, keep
+        self.r0 = np.float32(cfg.ahead_m / res + 0.5 + p)
+        self.c0 = np.float32(p / 2 + 0.5 + p)
+        self.inv = np.float32(1 / res)
 
-    def put(self, pix: NDArray[np.int64], channel: int, value: float | NDArray[np.floating]) -> None:
-        """Write ``value`` at flat channel-0 pixels of ``channel`` (later samples win where they repeat)."""
-        self.flat[pix + channel * self.p * self.p] = value
+    def row_base(self, rows: NDArray[np.integer]) -> NDArray[np.int64]:
+        """Flat index of each row's channel-0 pixel (0, 0)."""
+        out: NDArray[np.int64] = np.asarray(rows, dtype=np.int64) * (self.c * self.plane)
+        return out
+
+    def index(self, x: NDArray[np.float32], y: NDArray[np.float32], base: NDArray[np.int64]) -> NDArray[np.int64]:
+        """(S,) float32 actor-frame points of rows with flat bases (S,) -> flat channel-0 index, or :attr:`trash`."""
+        p = self.p
+        r = self.r0 - x * self.inv
+        c = self.c0 - y * self.inv
+        np.clip(r, 0, 3 * p, out=r)
+        np.clip(c, 0, 3 * p, out=c)
+        ri = r.astype(np.int64)
+        ci = c.astype(np.int64)
+        ri -= p
+        ci -= p
+        inside = ri.view(np.uint64) < p
+        inside &= ci.view(np.uint64) < p
+        ri *= p
+        ri += ci
+        ri += base
+        out: NDArray[np.int64] = np.where(inside, ri, self.trash)
+        return out
+
+    def put(self, index: NDArray[np.int64], channel: int, value: float | NDArray[np.floating]) -> None:
+        """Write ``value`` at flat channel-0 indices of ``channel`` (later samples win where they repeat)."""
+        self.flat[channel * self.plane :][index] = value
+
+
+def _clip_segments(
+    a: NDArray[np.float64], b: NDArray[np.float64], box: tuple[float, float, float, float]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """:func:`goalnet_data.map_context.clip_segments` (Liang-Barsky) with (S,) columns instead of (S, 4) stacks.
+
+    The same quotients and the same max / min (exact operations), so the same ``t0, t1`` for finite input, at a
+    fraction of the cost (short-axis reductions are slow in numpy).
+    """
+    x0, x1, y0, y1 = box
+    t0 = np.zeros(len(a))
+    t1 = np.ones(len(a))
+    outside = np.zeros(len(a), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for axis, lo, hi in ((0, x0, x1), (1, y0, y1)):
+            d = b[:, axis] - a[:, axis]
+            q_lo = a[:, axis] - lo  # p = -d
+            q_hi = hi - a[:, axis]  # p = d
+            r_lo = q_lo / -d
+            r_hi = q_hi / d
+            pos, neg = d > 0, d < 0
+            np.maximum(t0, np.where(pos, r_lo, np.where(neg, r_hi, 0.0)), out=t0)
+            np.minimum(t1, np.where(pos, r_hi, np.where(neg, r_lo, 1.0)), out=t1)
+            outside |= (d == 0) & ((q_lo < 0) | (q_hi < 0))
+    return t0, t1, (t0 <= t1) & ~outside
 
 
 def _sample_segments(
     canvas: _Canvas, a: NDArray[np.floating], b: NDArray[np.floating]
-) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
-    """Segments a -> b (S, 2), clipped to the image, sampled every pixel: (points (Q, 2) float32, segment (Q,))."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    t0, t1, hit = clip_segments(a.astype(np.float64), b.astype(np.float64), canvas.box)
-    d = b - a
-    a2 = (a + t0[:, None] * d).astype(np.float32)
-    d2 = (t1 - t0)[:, None] * d
-    length = np.hypot(d2[:, 0], d2[:, 1])
-    n = np.where(hit, np.ceil(length / (_LINE_STEP_PX * canvas.cfg.resolution_m)).astype(np.int64) + 1, 0)
-    step = (d2 / np.maximum(n - 1, 1)[:, None]).astype(np.float32)  # (S, 2) one sample step
-    seg = np.repeat(np.arange(len(a)), n)
-    k = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n)).astype(np.float32)
-    out = np.empty((len(seg), 2), dtype=np.float32)
-    out[:, 0] = np.repeat(a2[:, 0], n) + k * np.repeat(step[:, 0], n)
-    out[:, 1] = np.repeat(a2[:, 1], n) + k * np.repeat(step[:, 1], n)
-    return out, seg
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]:
+    """Segments a -> b (S, 2), clipped to the image, sampled every pixel.
+
+    Returns:
+        (x (Q,), y (Q,), n (S,)): float32 samples, segment by segment, and each segment's sample count (0 for a
+        segment off the image or with a non-finite end).
+    """
+    a64: NDArray[np.float64] = np.asarray(a, dtype=np.float64)
+    b64: NDArray[np.float64] = np.asarray(b, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        t0, t1, hit = _clip_segments(a64, b64, canvas.box)
+        d = b64 - a64
+        a2 = (a64 + t0[:, None] * d).astype(np.float32)
+        d2 = (t1 - t0)[:, None] * d
+        length = np.hypot(d2[:, 0], d2[:, 1])
+        hit &= np.isfinite(length) & np.isfinite(a2).all(axis=1)
+        length = np.where(hit, length, 0.0)
+        n = np.where(hit, np.ceil(length / (_LINE_STEP_PX * canvas.cfg.resolution_m)).astype(np.int64) + 1, 0)
+        step = (d2 / np.maximum(n - 1, 1)[:, None]).astype(np.float32)  # (S, 2) one sample step
+    total = int(n.sum())
+    k = np.arange(total, dtype=np.int64)
+    k -= np.repeat(np.cumsum(n) - n, n)
+    kf = k.astype(np.float32)
+    x = np.repeat(step[:, 0], n)
+    x *= kf
+    x += np.repeat(a2[:, 0], n)
+    y = np.repeat(step[:, 1], n)
+    y *= kf
+    y += np.repeat(a2[:, 1], n)
+    return x, y, n
 
 
 def _polyline_segments(
@@ -212,48 +270,65 @@ def _polyline_segments(
     return start, poly
 
 
-def _draw_boxes(
+def _box_samples(
     canvas: _Canvas,
     xy: NDArray[np.floating],
     yaw: NDArray[np.floating],
     size: NDArray[np.floating],
-    b: NDArray[np.int64],
+    base: NDArray[np.int64],
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Boxes (S,) sampled on a lattice over their area: (flat channel-0 pixel (Q,), box of each (Q,)).
+    """Boxes (S,) of rows with flat bases (S,), sampled on a lattice over their area.
 
-    Boxes are drawn in a few groups by lattice size, each with one broadcast.
+    Returns:
+        (flat channel-0 index (Q,), samples of each box (S,)): box by box, in the callers' order (so later boxes
+        win where they overlap). Boxes that cannot reach the image, with a non-finite centre, heading or size, or
+        larger than ``_MAX_BOX_M`` get no samples; a box larger than the image is cut to what can reach it.
     """
-    step = _AREA_STEP_PX * canvas.cfg.resolution_m
+    res = canvas.cfg.resolution_m
+    step = _AREA_STEP_PX * res
+    xy = np.asarray(xy, dtype=np.float64)
+    yaw64 = np.asarray(yaw, dtype=np.float64)
     size = np.maximum(np.asarray(size, dtype=np.float64), 1e-3)
-    nx = np.ceil(size[:, 0] / step).astype(np.int64) + 1
-    ny = np.ceil(size[:, 1] / step).astype(np.int64) + 1
-    c, s = np.cos(yaw).astype(np.float32), np.sin(yaw).astype(np.float32)
-    length, width = size[:, 0].astype(np.float32), size[:, 1].astype(np.float32)
+    x0, x1, y0, y1 = canvas.box
+    with np.errstate(invalid="ignore", over="ignore"):
+        reach = 0.5 * np.hypot(size[:, 0], size[:, 1]) + res  # every sample lies within this of the centre
+        near = (xy[:, 0] >= x0 - reach) & (xy[:, 0] <= x1 + reach) & (xy[:, 1] >= y0 - reach)
+        near &= (xy[:, 1] <= y1 + reach) & np.isfinite(yaw64)
+        near &= (size <= _MAX_BOX_M).all(axis=1)  # no road user is this large: bad data, and a huge lattice
+        # a box larger than the image only needs to reach past the far side of the image from its centre
+        centre_gap = np.hypot(xy[:, 0] - 0.5 * (x0 + x1), xy[:, 1] - 0.5 * (y0 + y1))
+        limit = 2.0 * (centre_gap + 0.5 * np.hypot(x1 - x0, y1 - y0) + res)
+        size = np.minimum(size, np.where(near, limit, 0.0)[:, None])
+        nx = np.where(near, np.ceil(size[:, 0] / step), 0).astype(np.int64) + 1
+        ny = np.where(near, np.ceil(size[:, 1] / step), 0).astype(np.int64) + 1
+    nx[~near], ny[~near] = 0, 0
+    sel = np.flatnonzero(near)
+    counts = nx * ny
+    if not len(sel):
+        return np.zeros(0, np.int64), counts
+    yaw_s = yaw64[sel]
+    c, s = np.cos(yaw_s).astype(np.float32), np.sin(yaw_s).astype(np.float32)
+    length, width = size[sel, 0].astype(np.float32), size[sel, 1].astype(np.float32)
     ax_x, ax_y = c * length, s * length  # the box's length axis, full length
     ay_x, ay_y = -s * width, c * width  # its width axis
-    corner_x = np.asarray(xy[:, 0], np.float32) - 0.5 * ax_x - 0.5 * ay_x  # the rear-right corner
-    corner_y = np.asarray(xy[:, 1], np.float32) - 0.5 * ax_y - 0.5 * ay_y
-    pix_parts: list[NDArray[np.int64]] = []
-    box_parts: list[NDArray[np.int64]] = []
-    # lattices of boxes with up to kx samples along are padded to kx (repeating their last sample): few groups
-    bucket = np.searchsorted(np.array([4, 8, 12, 20, 40]), nx)
-    for g in np.unique(bucket).tolist():
-        sel = np.flatnonzero(bucket == g)
-        kx, ky = int(nx[sel].max()), int(ny[sel].max())
-        fx = np.minimum(np.arange(kx)[None, :], nx[sel, None] - 1) / np.maximum(nx[sel, None] - 1, 1)  # (G, kx)
-        fy = np.minimum(np.arange(ky)[None, :], ny[sel, None] - 1) / np.maximum(ny[sel, None] - 1, 1)  # (G, ky)
-        fx, fy = fx.astype(np.float32)[:, :, None], fy.astype(np.float32)[:, None, :]
-        px = corner_x[sel, None, None] + fx * ax_x[sel, None, None] + fy * ay_x[sel, None, None]  # (G, kx, ky)
-        py = corner_y[sel, None, None] + fx * ax_y[sel, None, None] + fy * ay_y[sel, None, None]
-        pix, keep = canvas.pixels_xy(px.reshape(-1), py.reshape(-1), np.repeat(b[sel], kx * ky))
-        pix_parts.append(pix)
-        box_parts.append(np.repeat(sel, kx * ky)[keep])
-    if not pix_parts:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    pix = np.concatenate(pix_parts)
-    box = np.concatenate(box_parts)
-    order = np.argsort(box, kind="stable")  # keep the callers' box order: later boxes win where they overlap
-    return pix[order], box[order]
+    corner_x = xy[sel, 0].astype(np.float32) - 0.5 * ax_x - 0.5 * ay_x  # the rear-right corner
+    corner_y = xy[sel, 1].astype(np.float32) - 0.5 * ax_y - 0.5 * ay_y
+    bx, by = nx[sel], ny[sel]
+    # one lattice column (a position along the length) per entry, then its samples across the width
+    col_ix = np.arange(int(bx.sum()), dtype=np.int64) - np.repeat(np.cumsum(bx) - bx, bx)
+    fx = (col_ix / np.repeat(np.maximum(bx - 1, 1), bx)).astype(np.float32)
+    col_x = np.repeat(corner_x, bx) + fx * np.repeat(ax_x, bx)
+    col_y = np.repeat(corner_y, bx) + fx * np.repeat(ax_y, bx)
+    col_ny = np.repeat(by, bx)
+    iy = np.arange(int(col_ny.sum()), dtype=np.int64) - np.repeat(np.cumsum(col_ny) - col_ny, col_ny)
+    fy = (iy / np.repeat(np.maximum(col_ny - 1, 1), col_ny)).astype(np.float32)
+    x = np.repeat(np.repeat(ay_x, bx), col_ny)
+    x *= fy
+    x += np.repeat(col_x, col_ny)
+    y = np.repeat(np.repeat(ay_y, bx), col_ny)
+    y *= fy
+    y += np.repeat(col_y, col_ny)
+    return canvas.index(x, y, np.repeat(base[sel], counts[sel])), counts
 
 
 def _draw_histories(
@@ -265,14 +340,14 @@ def _draw_histories(
     sv, tv = np.nonzero(valid)
     if len(sv) < 2:
         return
-    same = sv[1:] == sv[:-1]
-    a = xy[sv[:-1][same], tv[:-1][same]]
-    e = xy[sv[1:][same], tv[1:][same]]
-    fade = _HISTORY_FADE[np.minimum(tv[1:][same], h - 1) + (S.HISTORY_POINTS - h)]
+    same = np.flatnonzero(sv[1:] == sv[:-1])
+    s0, t0, t1 = sv[same], tv[same], tv[same + 1]
+    fade = _HISTORY_FADE[np.minimum(t1, h - 1) + (S.HISTORY_POINTS - h)]
     order = np.argsort(fade, kind="stable")  # brighter (more recent) segments last, so they win
-    pts, seg = _sample_segments(canvas, a[order], e[order])
-    pix, keep = canvas.pixels(pts, b[sv[1:][same]][order][seg])
-    canvas.put(pix, channel, fade[order][seg[keep]])
+    s0, t0, t1, fade = s0[order], t0[order], t1[order], fade[order]
+    x, y, n = _sample_segments(canvas, xy[s0, t0], xy[s0, t1])
+    index = canvas.index(x, y, np.repeat(canvas.row_base(b[s0]), n))
+    canvas.put(index, channel, np.repeat(fade, n))
 
 
 def map_bev_rasters(cfg: BevConfig, table: pa.Table | pa.RecordBatch) -> NDArray[np.float32]:
@@ -303,40 +378,49 @@ def _draw_lanes(canvas: _Canvas, m: MapContextBatch) -> None:
     start, lane = _polyline_segments(m.lane_points, m.lane_point_offsets)
     if not len(start):
         return
-    pts, seg = _sample_segments(canvas, m.lane_points[start], m.lane_points[start + 1])
+    a, b = m.lane_points[start], m.lane_points[start + 1]
+    x, y, n = _sample_segments(canvas, a, b)
     row_of_lane = np.repeat(np.arange(len(m.lane_offsets) - 1), np.diff(m.lane_offsets))
-    pix, keep = canvas.pixels(pts, row_of_lane[lane[seg]])
-    seg = seg[keep]
-    lane_of = lane[seg]
-    d = (m.lane_points[start + 1] - m.lane_points[start]).astype(np.float64)
+    index = canvas.index(x, y, np.repeat(canvas.row_base(row_of_lane[lane]), n))
+    d = (b - a).astype(np.float64)
     norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
-    canvas.put(pix, BevChannel.LANE_COS, (d[:, 0] / norm).astype(np.float32)[seg])
-    canvas.put(pix, BevChannel.LANE_SIN, (d[:, 1] / norm).astype(np.float32)[seg])
-    ltype = m.lane_type[lane_of]
-    vehicle = (ltype == LaneType.VEHICLE.value) | (ltype == LaneType.BUS.value)
-    canvas.put(pix[vehicle], BevChannel.VEHICLE_LANE, 1.0)
-    canvas.put(pix[ltype == LaneType.BIKE.value], BevChannel.BIKE_LANE, 1.0)
-    canvas.put(pix[m.lane_is_intersection[lane_of]], BevChannel.INTERSECTION_LANE, 1.0)
-    lit = np.flatnonzero(m.lane_light[lane_of] != LightState.UNKNOWN.value)
-    if len(lit):
-        state = m.lane_light[lane_of[lit]]
-        for value, channel in _LIGHT_CHANNEL.items():
-            canvas.put(pix[lit[state == value]], channel, 1.0)
+    canvas.put(index, BevChannel.LANE_COS, np.repeat((d[:, 0] / norm).astype(np.float32), n))
+    canvas.put(index, BevChannel.LANE_SIN, np.repeat((d[:, 1] / norm).astype(np.float32), n))
+    ltype = m.lane_type[lane]
+    light = m.lane_light[lane]
+    for channel, flag in (
+        (BevChannel.VEHICLE_LANE, (ltype == LaneType.VEHICLE.value) | (ltype == LaneType.BUS.value)),
+        (BevChannel.BIKE_LANE, ltype == LaneType.BIKE.value),
+        (BevChannel.INTERSECTION_LANE, m.lane_is_intersection[lane]),
+        *((ch, light == value) for value, ch in _LIGHT_CHANNEL.items()),
+    ):
+        if flag.all():
+            canvas.put(index, channel, 1.0)
+        elif flag.any():
+            canvas.put(index[np.repeat(flag, n)], channel, 1.0)
 
 
 def _draw_controls(canvas: _Canvas, m: MapContextBatch) -> None:
     if not len(m.control_kind):
         return
-    pts, seg = _sample_segments(canvas, m.control_xy[:, 0], m.control_xy[:, 1])
-    row_of = np.repeat(np.arange(len(m.control_offsets) - 1), np.diff(m.control_offsets))[seg]
-    kind = m.control_kind[seg]
+    x, y, n = _sample_segments(canvas, m.control_xy[:, 0], m.control_xy[:, 1])
+    row_of = np.repeat(np.arange(len(m.control_offsets) - 1), np.diff(m.control_offsets))
+    base = np.repeat(canvas.row_base(row_of), n)
+    kind = np.repeat(m.control_kind, n)
     res = canvas.cfg.resolution_m
+    parts: list[NDArray[np.int64]] = [np.zeros(0, np.int64)]
     for value, channel in _CONTROL_CHANNEL.items():
-        sel = kind == value
+        sel = np.flatnonzero(kind == value)
+        if not len(sel):
+            continue
         offsets = ((0.0, 0.0),) if value != ControlKind.TRAFFIC_LIGHT.value else _CROSS
         for dx, dy in offsets:  # a light is drawn as a small cross, lines plain
-            pix, _ = canvas.pixels(pts[sel] + [dx * res, dy * res], row_of[sel])
-            canvas.put(pix, channel, 1.0)
+            xs, ys = x[sel], y[sel]
+            if dx or dy:  # the offset added in float64, then rounded once (as the first implementation did)
+                xs = (xs.astype(np.float64) + dx * res).astype(np.float32)
+                ys = (ys.astype(np.float64) + dy * res).astype(np.float32)
+            parts.append(canvas.index(xs, ys, base[sel]) + channel * canvas.plane)
+    canvas.put(np.concatenate(parts), 0, 1.0)  # every control channel is binary: one write for all of them
 
 
 def _draw_polygons(canvas: _Canvas, m: MapContextBatch) -> None:
@@ -360,30 +444,31 @@ def _draw_actors(canvas: _Canvas, table: pa.Table | pa.RecordBatch) -> None:
     def col(name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
         return np.asarray(to_numpy(table.column(name), shape), dtype=np.float64)
 
+    def flags(name: str, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+        return np.asarray(to_numpy(table.column(name), shape), dtype=bool)
+
     nb_xy = col("neighbors_xy", (k, 2))
-    nb_ok = col("neighbors_valid", (k,)).astype(bool)
-    nb_yaw = col("neighbors_yaw", (k,))
-    nb_size = col("neighbors_size", (k, 2))
-    nb_speed = col("neighbors_speed", (k,))
+    nb_ok = flags("neighbors_valid", (k,))
     rr, kk = np.nonzero(nb_ok)
     if len(rr):
         # farthest first, so the nearest actor's speed wins where boxes overlap
         order = np.lexsort((-kk, rr))
         rr, kk = rr[order], kk[order]
-        pix, box = _draw_boxes(canvas, nb_xy[rr, kk], nb_yaw[rr, kk], nb_size[rr, kk], rr)
-        canvas.put(pix, BevChannel.NEIGHBOR_BOX, 1.0)
-        canvas.put(pix, BevChannel.NEIGHBOR_SPEED, (nb_speed[rr, kk] / 10.0).astype(np.float32)[box])
+        yaw, size = col("neighbors_yaw", (k,))[rr, kk], col("neighbors_size", (k, 2))[rr, kk]
+        index, counts = _box_samples(canvas, nb_xy[rr, kk], yaw, size, canvas.row_base(rr))
+        canvas.put(index, BevChannel.NEIGHBOR_BOX, 1.0)
+        speed = (col("neighbors_speed", (k,))[rr, kk] / 10.0).astype(np.float32)
+        canvas.put(index, BevChannel.NEIGHBOR_SPEED, np.repeat(speed, counts))
         past = col("neighbors_past_xy", (k, h - 1, 2)) + nb_xy[:, :, None]
-        past_ok = col("neighbors_past_valid", (k, h - 1)).astype(bool)
+        past_ok = flags("neighbors_past_valid", (k, h - 1))
         track = np.concatenate([past, nb_xy[:, :, None]], axis=2).reshape(rows * k, h, 2)
         track_ok = np.concatenate([past_ok, nb_ok[:, :, None]], axis=2).reshape(rows * k, h)
         _draw_histories(canvas, track, track_ok, np.repeat(np.arange(rows), k), BevChannel.NEIGHBOR_HISTORY)
     hist = col("history_xy", (h, 2))
-    hist_ok = col("history_valid", (h,)).astype(bool)
-    _draw_histories(canvas, hist, hist_ok, np.arange(rows), BevChannel.ACTOR_HISTORY)
+    _draw_histories(canvas, hist, flags("history_valid", (h,)), np.arange(rows), BevChannel.ACTOR_HISTORY)
     length = np.asarray(table.column("length_m").to_numpy(zero_copy_only=False), dtype=np.float64)
     width = np.asarray(table.column("width_m").to_numpy(zero_copy_only=False), dtype=np.float64)
     size = np.stack([length, width], axis=-1)
     size = np.nan_to_num(size, nan=0.0, posinf=0.0, neginf=0.0)
-    pix, _ = _draw_boxes(canvas, np.zeros((rows, 2)), np.zeros(rows), size, np.arange(rows))
-    canvas.put(pix, BevChannel.ACTOR_BOX, 1.0)
+    index, _ = _box_samples(canvas, np.zeros((rows, 2)), np.zeros(rows), size, canvas.row_base(np.arange(rows)))
+    canvas.put(index, BevChannel.ACTOR_BOX, 1.0)
