@@ -332,9 +332,12 @@ def _box_samples(
 
 
 def _draw_histories(
-    canvas: _Canvas, xy: NDArray[np.floating], valid: NDArray[np.bool_], b: NDArray[np.int64], channel: int
+    canvas: _Canvas, xy: NDArray[np.floating], valid: NDArray[np.bool_], base: NDArray[np.int64]
 ) -> None:
-    """Polylines (S, H, 2) through their valid points, each segment at the fade of its later point."""
+    """Polylines (S, H, 2) through their valid points, each segment at the fade of its later point.
+
+    ``base`` (S,) is each polyline's flat row base plus its channel offset (so several channels draw at once).
+    """
     h = xy.shape[1]
     # consecutive valid points: pair each valid point with the previous valid one of its track
     sv, tv = np.nonzero(valid)
@@ -342,12 +345,14 @@ def _draw_histories(
         return
     same = np.flatnonzero(sv[1:] == sv[:-1])
     s0, t0, t1 = sv[same], tv[same], tv[same + 1]
-    fade = _HISTORY_FADE[np.minimum(t1, h - 1) + (S.HISTORY_POINTS - h)]
-    order = np.argsort(fade, kind="stable")  # brighter (more recent) segments last, so they win
-    s0, t0, t1, fade = s0[order], t0[order], t1[order], fade[order]
+    level = np.minimum(t1, h - 1) + (S.HISTORY_POINTS - h)
+    # brighter (more recent) segments last, so they win; the fade rises with the level, and a stable sort of
+    # small integers is a radix sort
+    order = np.argsort(level.astype(np.int16), kind="stable")
+    s0, t0, t1, fade = s0[order], t0[order], t1[order], _HISTORY_FADE[level[order]]
     x, y, n = _sample_segments(canvas, xy[s0, t0], xy[s0, t1])
-    index = canvas.index(x, y, np.repeat(canvas.row_base(b[s0]), n))
-    canvas.put(index, channel, np.repeat(fade, n))
+    index = canvas.index(x, y, np.repeat(base[s0], n))
+    canvas.put(index, 0, np.repeat(fade, n))
 
 
 def map_bev_rasters(cfg: BevConfig, table: pa.Table | pa.RecordBatch) -> NDArray[np.float32]:
@@ -450,25 +455,38 @@ def _draw_actors(canvas: _Canvas, table: pa.Table | pa.RecordBatch) -> None:
     nb_xy = col("neighbors_xy", (k, 2))
     nb_ok = flags("neighbors_valid", (k,))
     rr, kk = np.nonzero(nb_ok)
-    if len(rr):
-        # farthest first, so the nearest actor's speed wins where boxes overlap
-        order = np.lexsort((-kk, rr))
-        rr, kk = rr[order], kk[order]
-        yaw, size = col("neighbors_yaw", (k,))[rr, kk], col("neighbors_size", (k, 2))[rr, kk]
-        index, counts = _box_samples(canvas, nb_xy[rr, kk], yaw, size, canvas.row_base(rr))
-        canvas.put(index, BevChannel.NEIGHBOR_BOX, 1.0)
-        speed = (col("neighbors_speed", (k,))[rr, kk] / 10.0).astype(np.float32)
-        canvas.put(index, BevChannel.NEIGHBOR_SPEED, np.repeat(speed, counts))
-        past = col("neighbors_past_xy", (k, h - 1, 2)) + nb_xy[:, :, None]
-        past_ok = flags("neighbors_past_valid", (k, h - 1))
-        track = np.concatenate([past, nb_xy[:, :, None]], axis=2).reshape(rows * k, h, 2)
-        track_ok = np.concatenate([past_ok, nb_ok[:, :, None]], axis=2).reshape(rows * k, h)
-        _draw_histories(canvas, track, track_ok, np.repeat(np.arange(rows), k), BevChannel.NEIGHBOR_HISTORY)
-    hist = col("history_xy", (h, 2))
-    _draw_histories(canvas, hist, flags("history_valid", (h,)), np.arange(rows), BevChannel.ACTOR_HISTORY)
+    # farthest first, so the nearest actor's speed wins where boxes overlap; then every row's own box
+    order = np.lexsort((-kk, rr))
+    rr, kk = rr[order], kk[order]
     length = np.asarray(table.column("length_m").to_numpy(zero_copy_only=False), dtype=np.float64)
     width = np.asarray(table.column("width_m").to_numpy(zero_copy_only=False), dtype=np.float64)
-    size = np.stack([length, width], axis=-1)
-    size = np.nan_to_num(size, nan=0.0, posinf=0.0, neginf=0.0)
-    index, _ = _box_samples(canvas, np.zeros((rows, 2)), np.zeros(rows), size, canvas.row_base(np.arange(rows)))
-    canvas.put(index, BevChannel.ACTOR_BOX, 1.0)
+    own = np.nan_to_num(np.stack([length, width], axis=-1), nan=0.0, posinf=0.0, neginf=0.0)
+    index, counts = _box_samples(
+        canvas,
+        np.concatenate([nb_xy[rr, kk], np.zeros((rows, 2))]),
+        np.concatenate([col("neighbors_yaw", (k,))[rr, kk], np.zeros(rows)]),
+        np.concatenate([col("neighbors_size", (k, 2))[rr, kk], own]),
+        canvas.row_base(np.concatenate([rr, np.arange(rows)])),
+    )
+    split = int(counts[: len(rr)].sum())
+    canvas.put(index[:split], BevChannel.NEIGHBOR_BOX, 1.0)
+    speed = (col("neighbors_speed", (k,))[rr, kk] / 10.0).astype(np.float32)
+    canvas.put(index[:split], BevChannel.NEIGHBOR_SPEED, np.repeat(speed, counts[: len(rr)]))
+    canvas.put(index[split:], BevChannel.ACTOR_BOX, 1.0)
+    # neighbour and actor histories in one pass, each into its channel
+    past = col("neighbors_past_xy", (k, h - 1, 2)) + nb_xy[:, :, None]
+    past_ok = flags("neighbors_past_valid", (k, h - 1))
+    track = np.concatenate([past, nb_xy[:, :, None]], axis=2).reshape(rows * k, h, 2)
+    track_ok = np.concatenate([past_ok, nb_ok[:, :, None]], axis=2).reshape(rows * k, h)
+    bases = canvas.row_base(np.arange(rows))
+    _draw_histories(
+        canvas,
+        np.concatenate([track, col("history_xy", (h, 2))]),
+        np.concatenate([track_ok, flags("history_valid", (h,))]),
+        np.concatenate(
+            [
+                np.repeat(bases, k) + BevChannel.NEIGHBOR_HISTORY * canvas.plane,
+                bases + BevChannel.ACTOR_HISTORY * canvas.plane,
+            ]
+        ),
+    )
