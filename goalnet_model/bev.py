@@ -475,7 +475,7 @@ def _draw_actors(canvas: _Canvas, table: pa.Table | pa.RecordBatch) -> None:
     canvas.put(index[split:], BevChannel.ACTOR_BOX, 1.0)
     # neighbour and actor histories in one pass, each into its channel
     past = col("neighbors_past_xy", (k, h - 1, 2)) + nb_xy[:, :, None]
-    past_ok = flags("neighbors_past_valid", (k, h - 1))
+    past_ok = flags("neighbors_past_valid", (k, h - 1)) & nb_ok[:, :, None]  # an unfilled slot draws nothing
     track = np.concatenate([past, nb_xy[:, :, None]], axis=2).reshape(rows * k, h, 2)
     track_ok = np.concatenate([past_ok, nb_ok[:, :, None]], axis=2).reshape(rows * k, h)
     bases = canvas.row_base(np.arange(rows))

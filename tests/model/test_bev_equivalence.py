@@ -86,7 +86,7 @@ def random_rows(seed: int, n_rows: int = 48) -> pa.Table:
     nb_speed = rng.uniform(0, 30, (n_rows, K)).astype(np.float32)
     nb_ok = rng.random((n_rows, K)) < 0.8
     past = np.cumsum(rng.normal(0, 1.5, (n_rows, K, H - 1, 2)), axis=2).astype(np.float32)
-    past_ok = rng.random((n_rows, K, H - 1)) < 0.8
+    past_ok = (rng.random((n_rows, K, H - 1)) < 0.8) & nb_ok[:, :, None]  # all False in an unfilled slot
     hist = np.cumsum(rng.normal(0, 2.0, (n_rows, H, 2)), axis=1).astype(np.float32)
     hist_ok = rng.random((n_rows, H)) < 0.8
     cols.update(
@@ -177,6 +177,22 @@ def test_a_box_larger_than_the_image_covers_it() -> None:
     ok[:, 0] = True
     rows = _with(_with(_with(rows, "neighbors_xy", xy), "neighbors_size", size), "neighbors_valid", ok)
     rows = _with(rows, "neighbors_yaw", np.full((2, K), 0.4, np.float32))
+    rows = _with(rows, "neighbors_past_valid", np.repeat(ok[:, :, None], H - 1, axis=2))
     assert_same(BevConfig(), rows)
     for cfg in GEOMETRIES[:3]:  # cut to what can reach the small images, it still covers all of each
         assert map_bev_rasters(cfg, rows)[:, BevChannel.NEIGHBOR_BOX].all()
+
+
+def test_each_row_is_drawn_on_its_own() -> None:
+    """A row's raster does not depend on the batch it comes in, and an unfilled slot draws nothing (even with
+    stray past flags, which the schema forbids: the first implementation drew them when another row had a
+    neighbour)."""
+    rows = random_rows(6, n_rows=10)
+    whole = map_bev_rasters(BevConfig(), rows)
+    for i in range(10):
+        assert np.array_equal(whole[i], map_bev_rasters(BevConfig(), rows.slice(i, 1))[0])
+    stray = _with(rows, "neighbors_valid", np.zeros((10, K), bool))
+    stray = _with(stray, "neighbors_past_valid", np.ones((10, K, H - 1), bool))
+    img = map_bev_rasters(BevConfig(), stray)
+    actor = [BevChannel.NEIGHBOR_BOX, BevChannel.NEIGHBOR_SPEED, BevChannel.NEIGHBOR_HISTORY]
+    assert not img[:, actor].any()
