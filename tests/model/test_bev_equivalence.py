@@ -196,3 +196,25 @@ def test_each_row_is_drawn_on_its_own() -> None:
     img = map_bev_rasters(BevConfig(), stray)
     actor = [BevChannel.NEIGHBOR_BOX, BevChannel.NEIGHBOR_SPEED, BevChannel.NEIGHBOR_HISTORY]
     assert not img[:, actor].any()
+
+
+@pytest.mark.realdata
+def test_real_nuscenes_mini_rows_match_the_first_implementation(tmp_path: Path) -> None:
+    """Every mini_val row of the real nuScenes-mini copy (skipped when ../shared/realdata is absent)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "sources" / "nuscenes"))
+    from nuscenes_paths import REALDATA_MINI, has_realdata
+
+    if not has_realdata():
+        pytest.skip(f"nuScenes-mini not found at {REALDATA_MINI}")
+    from goalnet_data.pipeline.build import build_dataset
+    from goalnet_data.pipeline.config import load_pipeline
+    from goalnet_data.sources.nuscenes.build_source import NuScenesSource
+
+    out = tmp_path / "mini_val"
+    build_dataset(NuScenesSource(REALDATA_MINI, "v1.0-mini", "mini_val"), out, load_pipeline(None), workers=1)
+    table = open_dataset(str(out)).read_all()
+    assert table.num_rows > 500
+    for start in range(0, table.num_rows, 512):
+        assert_same(BevConfig(), table.slice(start, 512))
