@@ -2,24 +2,35 @@
 
 Usage::
 
-    python benchmarks/bench_model.py [--shards DIR] [--device cpu|cuda] [--threads N] [--workers N]
+    python benchmarks/bench_model.py [--shards DIR] [--device cpu|cuda|auto] [--threads N] [--workers 0,2]
+        [--reference-repo /path/to/main]
 
 Without ``--shards`` it builds toy shards (goalnet_data.testing.ToySource) in a temporary directory. The
 requirement checked: data loading is at least 10x the training step throughput (``loader / train``), per model
-family (GoalNet reads path rasters; the baselines also rasterize the BEV image in the loader). It also times the
-map BEV rasterization alone (``bev_map_raster_only_samples_per_s_cpu``, process CPU time on one thread, target
->= 10k per core) and batch assembly without BEV, with the map BEV and with the older goal-path-only BEV, in the
-same run (the goal-path raster's own rate is derived from the last two).
+(GoalNet-1T/2T read path rasters; MTP, MultiPath and CoverNet also rasterize the BEV image in the loader). It
+also times the map BEV rasterization alone (``bev_map_raster_only_samples_per_s_cpu``, process CPU time on one
+thread, median of 7 passes, target >= 10k per core) and batch assembly without BEV, with the map BEV and with
+the older goal-path-only BEV, in the same run (the goal-path raster's own rate is derived from the last two).
+
+``--workers`` takes a comma-separated list: the loader is timed with each number of DataLoader worker processes
+(``loader_samples_per_s*_w<N>``), and ``<model>_best_loader_over_train`` is the best of them over the training
+rate (with the worker count that gave it). ``--device cuda`` (or ``auto``) trains on the GPU, named in
+``device_name``; the loader always runs on the CPU, so the ratios say whether N workers keep that GPU fed.
+``--reference-repo`` loads another checkout's ``goalnet_model/bev.py`` (e.g. main's) into this process and
+times its map raster interleaved with this one's on the same batches (``bev_map_raster_reference_*``, and the
+ratio ``bev_map_raster_over_reference``): on a shared machine only a same-process ratio means anything.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 
 import pyarrow as pa
 import torch
@@ -31,7 +42,7 @@ from goalnet_data.testing import ToySource
 from goalnet_model.batch import Batch, batch_from_arrow
 from goalnet_model.bev import map_bev_rasters
 from goalnet_model.config import BevConfig, ModelConfig, ModelKind
-from goalnet_model.loader import Selection, ShardStream, make_loader
+from goalnet_model.loader import Selection, ShardStream, make_loader, resolve_device
 from goalnet_model.models import build_model
 
 
@@ -52,17 +63,37 @@ def loader_rate(uri: str, batch_size: int, bev: bool, workers: int, cached: bool
     return rows / (time.perf_counter() - t0)
 
 
-def cpu_rate(uri: str, batch_size: int, draw: Callable[[pa.RecordBatch], object], repeats: int = 5) -> float:
-    """Rows/s of ``draw`` over 16 record batches (process CPU time, median over ``repeats`` passes)."""
-    tables = [t for t in open_dataset(uri).read_all().to_batches(batch_size) if t.num_rows == batch_size][:16]
-    draw(tables[0])
-    times = []
+def record_batches(uri: str, batch_size: int) -> list[pa.RecordBatch]:
+    """Up to 16 full record batches of ``batch_size`` rows of the dataset."""
+    return [t for t in open_dataset(uri).read_all().to_batches(batch_size) if t.num_rows == batch_size][:16]
+
+
+def cpu_rates(
+    tables: list[pa.RecordBatch], draws: dict[str, Callable[[pa.RecordBatch], object]], repeats: int = 7
+) -> dict[str, float]:
+    """Rows/s of each ``draw`` over the tables (process CPU time, median over ``repeats`` interleaved passes)."""
+    times: dict[str, list[float]] = {name: [] for name in draws}
+    for draw in draws.values():
+        draw(tables[0])
     for _ in range(repeats):
-        t0 = time.process_time()
-        for t in tables:
-            draw(t)
-        times.append(time.process_time() - t0)
-    return len(tables) * batch_size / sorted(times)[len(times) // 2]
+        for name, draw in draws.items():
+            t0 = time.process_time()
+            for t in tables:
+                draw(t)
+            times[name].append(time.process_time() - t0)
+    rows = sum(t.num_rows for t in tables)
+    return {name: rows / sorted(v)[len(v) // 2] for name, v in times.items()}
+
+
+def load_reference_bev(repo: Path) -> ModuleType:
+    """``repo/goalnet_model/bev.py`` as a separate module (its imports resolve to this checkout's packages)."""
+    path = repo / "goalnet_model" / "bev.py"
+    spec = importlib.util.spec_from_file_location("reference_goalnet_bev", path)
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"bench_model: cannot load {path}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def train_rate(batches: list[Batch], kind: ModelKind, modes: int, device: torch.device) -> float:
@@ -103,17 +134,34 @@ def latency_ms(batch: Batch, kind: ModelKind, modes: int, device: torch.device, 
     return (time.perf_counter() - t0) / repeats * 1000
 
 
+MODELS = (
+    ("goalnet-1t", ModelKind.GOALNET, 1),
+    ("goalnet-2t", ModelKind.GOALNET, 2),
+    ("mtp", ModelKind.MTP, 1),
+    ("multipath", ModelKind.MULTIPATH, 1),
+    ("covernet", ModelKind.COVERNET, 1),
+)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--shards", default=None)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (the training step's device)")
     p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--workers", default="0", help="comma-separated DataLoader worker counts to time the loader with")
     p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--reference-repo", type=Path, default=None, help="also time this checkout's bev.py (e.g. main)")
     args = p.parse_args()
+    workers = [int(w) for w in str(args.workers).split(",") if w.strip()]
+    if not workers or min(workers) < 0:
+        raise SystemExit("bench_model: --workers must list worker counts >= 0, e.g. 0,2")
     if args.threads:
         torch.set_num_threads(args.threads)
-    device = torch.device(args.device)
+    try:
+        device = resolve_device(args.device)
+    except ValueError as e:
+        raise SystemExit(f"bench_model: {e}") from None
+    reference = load_reference_bev(args.reference_repo) if args.reference_repo is not None else None
     with tempfile.TemporaryDirectory() as tmp:
         uri = args.shards
         if uri is None:
@@ -123,40 +171,55 @@ def main() -> None:
             )
         results: dict[str, object] = {
             "device": str(device),
+            "device_name": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
             "threads": torch.get_num_threads(),
-            "workers": args.workers,
+            "workers": workers,
         }
-        for bev in (False, True):
-            for cached in (False, True):
-                key = f"loader_samples_per_s{'_bev' if bev else ''}{'_cached' if cached else ''}"
-                results[key] = round(loader_rate(uri, args.batch_size, bev, args.workers, cached), 1)
+        cached_rate: dict[tuple[bool, int], float] = {}
+        for w in workers:
+            for bev in (False, True):
+                for cached in (False, True):
+                    key = f"loader_samples_per_s{'_bev' if bev else ''}{'_cached' if cached else ''}"
+                    rate = round(loader_rate(uri, args.batch_size, bev, w, cached), 1)
+                    results[f"{key}_w{w}"] = rate
+                    if cached:
+                        cached_rate[(bev, w)] = rate
+                    if w == workers[0]:
+                        results[key] = rate
         bev_cfg, legacy = ModelConfig().bev, BevConfig(map_context=False)
-        rates = {
-            "bev_map_raster_only": cpu_rate(uri, args.batch_size, lambda t: map_bev_rasters(bev_cfg, t)),
-            "batch_no_bev": cpu_rate(uri, args.batch_size, batch_from_arrow),
-            "batch_map_bev": cpu_rate(uri, args.batch_size, lambda t: batch_from_arrow(t, bev_cfg)),
-            "batch_goal_path_bev": cpu_rate(uri, args.batch_size, lambda t: batch_from_arrow(t, legacy)),
+        tables = record_batches(uri, args.batch_size)
+        draws: dict[str, Callable[[pa.RecordBatch], object]] = {
+            "bev_map_raster_only": lambda t: map_bev_rasters(bev_cfg, t),
+            "batch_no_bev": batch_from_arrow,
+            "batch_map_bev": lambda t: batch_from_arrow(t, bev_cfg),
+            "batch_goal_path_bev": lambda t: batch_from_arrow(t, legacy),
         }
+        if reference is not None:
+            draws["bev_map_raster_reference"] = lambda t: reference.map_bev_rasters(bev_cfg, t)
+        rates = cpu_rates(tables, draws)
         for key, value in rates.items():
             results[f"{key}_samples_per_s_cpu"] = round(value, 1)
         results["bev_goal_path_raster_only_samples_per_s_cpu"] = round(
             1 / (1 / rates["batch_goal_path_bev"] - 1 / rates["batch_no_bev"]), 1
         )
+        if reference is not None:
+            results["bev_map_raster_over_reference"] = round(
+                rates["bev_map_raster_only"] / rates["bev_map_raster_reference"], 2
+            )
         plain = list(ShardStream(uri, args.batch_size, Selection.TRAIN, shuffle=True))
         with_bev = list(ShardStream(uri, args.batch_size, Selection.TRAIN, shuffle=True, bev=ModelConfig().bev))
-        for name, kind, modes in (
-            ("goalnet-1t", ModelKind.GOALNET, 1),
-            ("goalnet-2t", ModelKind.GOALNET, 2),
-            ("mtp", ModelKind.MTP, 1),
-            ("multipath", ModelKind.MULTIPATH, 1),
-        ):
+        for name, kind, modes in MODELS:
             batches = with_bev if kind.uses_bev else plain
             rate = train_rate(batches, kind, modes, device)
             results[f"{name}_train_samples_per_s"] = round(rate, 1)
+            bev_key = "_bev" if kind.uses_bev else ""
             for suffix in ("", "_cached"):
-                loader = results[f"loader_samples_per_s{'_bev' if kind.uses_bev else ''}{suffix}"]
+                loader = results[f"loader_samples_per_s{bev_key}{suffix}"]
                 assert isinstance(loader, float)
                 results[f"{name}_loader{suffix}_over_train"] = round(loader / rate, 1)
+            best = max(workers, key=lambda w: cached_rate[(kind.uses_bev, w)])
+            ratio = round(cached_rate[(kind.uses_bev, best)] / rate, 1)
+            results[f"{name}_best_loader_over_train"] = {"workers": best, "ratio": ratio}
             results[f"{name}_latency_ms_per_batch_{args.batch_size}"] = round(
                 latency_ms(batches[0], kind, modes, device), 2
             )

@@ -173,13 +173,6 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
     target_goal = np.where(goal_mask, probs[:, :n_max], 0.0).astype(np.float32)  # (B, N)
 
     bev_image: Tensor | None = None
-    neighbors = {
-        "xy": fixed("neighbors_xy", (S.NEIGHBORS, 2)),
-        "yaw": fixed("neighbors_yaw", (S.NEIGHBORS,)),
-        "size": fixed("neighbors_size", (S.NEIGHBORS, 2)),
-        "speed": fixed("neighbors_speed", (S.NEIGHBORS,)),
-        "valid": fixed("neighbors_valid", (S.NEIGHBORS,)).astype(bool),
-    }
     if bev is not None and bev.map_context:
         bev_image = torch.from_numpy(map_bev_rasters(bev, table))
     elif bev is not None:
@@ -192,11 +185,11 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
                 history_valid,
                 scalar("length_m").astype(np.float32),
                 scalar("width_m").astype(np.float32),
-                neighbors["xy"],
-                neighbors["yaw"],
-                neighbors["size"],
-                neighbors["speed"],
-                neighbors["valid"],
+                fixed("neighbors_xy", (S.NEIGHBORS, 2)),
+                fixed("neighbors_yaw", (S.NEIGHBORS,)),
+                fixed("neighbors_size", (S.NEIGHBORS, 2)),
+                fixed("neighbors_speed", (S.NEIGHBORS,)),
+                fixed("neighbors_valid", (S.NEIGHBORS,)).astype(bool),
             )
         )
 
