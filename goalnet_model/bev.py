@@ -241,7 +241,7 @@ def _sample_segments(
         a2 = (a64 + t0[:, None] * d).astype(np.float32)
         d2 = (t1 - t0)[:, None] * d
         length = np.hypot(d2[:, 0], d2[:, 1])
-        hit &= np.isfinite(length) & np.isfinite(a2).all(axis=1)
+        hit &= np.isfinite(length) & np.isfinite(a2[:, 0]) & np.isfinite(a2[:, 1])  # no short-axis reductions
         length = np.where(hit, length, 0.0)
         n = np.where(hit, np.ceil(length / (_LINE_STEP_PX * canvas.cfg.resolution_m)).astype(np.int64) + 1, 0)
         step = (d2 / np.maximum(n - 1, 1)[:, None]).astype(np.float32)  # (S, 2) one sample step
@@ -294,7 +294,7 @@ def _box_samples(
         reach = 0.5 * np.hypot(size[:, 0], size[:, 1]) + res  # every sample lies within this of the centre
         near = (xy[:, 0] >= x0 - reach) & (xy[:, 0] <= x1 + reach) & (xy[:, 1] >= y0 - reach)
         near &= (xy[:, 1] <= y1 + reach) & np.isfinite(yaw64)
-        near &= (size <= _MAX_BOX_M).all(axis=1)  # no road user is this large: bad data, and a huge lattice
+        near &= (size[:, 0] <= _MAX_BOX_M) & (size[:, 1] <= _MAX_BOX_M)  # no road user is this large: bad data
         # a box larger than the image only needs to reach past the far side of the image from its centre
         centre_gap = np.hypot(xy[:, 0] - 0.5 * (x0 + x1), xy[:, 1] - 0.5 * (y0 + y1))
         limit = 2.0 * (centre_gap + 0.5 * np.hypot(x1 - x0, y1 - y0) + res)
