@@ -42,7 +42,10 @@ class Scene:
         object.__setattr__(self, "stop_lines", tuple(self.stop_lines))
         object.__setattr__(self, "traffic_lights", tuple(self.traffic_lights))
         for name in ("crosswalks", "drivable_areas"):
-            polys = tuple(np.asarray(p, dtype=np.float64) for p in getattr(self, name))
+            given = getattr(self, name)
+            polys = tuple(np.asarray(p, dtype=np.float64) for p in given)
+            if isinstance(given, tuple) and all(a is b for a, b in zip(polys, given, strict=True)):
+                polys = given  # keep the source's (per-map cached) tuple: the row builder is reused by identity
             for i, p in enumerate(polys):
                 if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3 or not np.isfinite(p).all():
                     raise ValueError(f"scene {self.scene_id}: {name}[{i}] must be finite (M >= 3, 2), got {p.shape}")

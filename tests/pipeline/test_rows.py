@@ -46,3 +46,16 @@ def test_another_map_object_gets_its_own_builder() -> None:
         R.map_context_builder(dataclasses.replace(scene, stop_lines=scene.stop_lines[: -(i + 2)]), cfg)
     assert len(R._BUILDERS) == R._MAX_BUILDERS
     assert all(isinstance(k[0], type(scene.lanes)) for k, _, _ in R._BUILDERS)
+
+
+def test_scenes_sharing_a_maps_polygons_share_its_builder() -> None:
+    import numpy as np
+
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    polygons = (square, square + 20.0)  # what a reader caches per map and hands to every scene of it
+    first = dataclasses.replace(toy_scene(num_agents=4, num_frames=12), crosswalks=polygons, drivable_areas=polygons)
+    second = dataclasses.replace(first, scene_id="second", crosswalks=polygons, drivable_areas=polygons)
+    assert second.crosswalks is polygons and second.drivable_areas is polygons  # Scene keeps the given tuple
+    cfg = MapContextConfig()
+    R._BUILDERS.clear()
+    assert R.map_context_builder(second, cfg) is R.map_context_builder(first, cfg)
