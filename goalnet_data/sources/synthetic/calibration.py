@@ -63,6 +63,8 @@ ARTERIAL_SPEED_MPS = 17.0
 """Free-flow speed on arterials (61 km/h) and on connectors/ring lanes before the curve limit."""
 LOCAL_SPEED_MPS = 13.5
 """Free-flow speed on local streets (49 km/h)."""
+ORGANIC_LOCAL_SPEED_MPS = 15.0
+"""Free-flow speed on the organic city's one-lane roads."""
 CURVE_DECEL_MPS2 = 2.8
 """Deceleration drivers plan with when they slow down for a curve ahead (how early they brake)."""
 CAR_SPEED_FACTOR = (0.85, 1.12)
@@ -100,12 +102,22 @@ STOP_SIGN_DWELL_S = 0.5
 GRID_BLOCK_X_M = (180.0, 250.0)
 """Grid block lengths along x (uniform): junction spacing, so how often traffic meets a control."""
 GRID_BLOCK_Y_M = (150.0, 220.0)
-ORGANIC_SPACING_M = 215.0
+ORGANIC_SPACING_M = 265.0
 """Organic lattice spacing between junctions."""
-ORGANIC_LATTICE = (6, 6)
+ORGANIC_LATTICE = (5, 7)
 """Organic lattice nodes (columns, rows); with the spacing it must fit the devkit's one-north canvas (1585.6 m wide)."""
 ORGANIC_BEND_RAD = 0.09
 """Organic roads leave and reach their junctions up to this far off the straight chord (curvy roads)."""
+ORGANIC_ROUNDABOUT_SHARE = 0.0
+"""Probability that an organic junction of 3 to 5 roads with wide enough angles is a roundabout."""
+ORGANIC_MIN_ROUNDABOUTS = 4
+"""... and at least this many roundabouts per organic city (where that many junctions can be one)."""
+ORGANIC_4WAY_SIGNAL_SHARE = 0.5
+"""Share of organic 4-way junctions with signals (5/6-way ones always have them)."""
+ORGANIC_ALL_STOP_SHARE = 0.1
+"""Share of the other organic junctions (3/4-way) with all-way stops (then minor-road stops, then yield)."""
+ORGANIC_JITTER_M = 18.0
+"""Organic lattice nodes are moved up to this far (uniform, each axis) off the regular lattice."""
 ARTERIAL_LOCAL_SIGNAL_SHARE = 0.15
 """Share of grid arterial x local junctions with signals (the others: the local street stops)."""
 ALL_STOP_SHARE = 0.1
@@ -114,6 +126,9 @@ MINOR_STOP_SHARE = 0.45
 
 STRAIGHT_WEIGHT = 1.6
 """Route-choice weight of going straight on at a junction (left 1.0, right 1.2, ring 1.0)."""
+
+ORGANIC_STRAIGHT_WEIGHT = 2.0
+"""The same weight in the organic city."""
 
 REQUEST_DECEL_X2_MPS2 = 8.0
 """A vehicle asks for a junction item within v^2 / this + :data:`REQUEST_MIN_M` of it (twice the braking used)."""

@@ -148,6 +148,32 @@ def _on_arterial_axis(
     return False
 
 
+def _roundabouts(
+    rng: np.random.Generator, pts: list[tuple[float, float]], edges: list[tuple[int, int]], deg: list[int], n_core: int
+) -> set[int]:
+    """The organic junctions that are roundabouts.
+
+    Eligible: 3 to 5 roads at wide enough angles (> 0.9 rad apart); each is one with probability
+    :data:`calibration.ORGANIC_ROUNDABOUT_SHARE`, and at least :data:`calibration.ORGANIC_MIN_ROUNDABOUTS` of them are
+    (the lowest draws first) so that every organic city has some.
+    """
+    eligible: list[tuple[float, int]] = []
+    for n in range(n_core):
+        if not 3 <= deg[n] <= 5:
+            continue
+        x, y = pts[n]
+        angles = sorted(
+            math.atan2(pts[o][1] - y, pts[o][0] - x) for a, b in edges if n in (a, b) for o in [b if a == n else a]
+        )
+        gaps = [(angles[(i + 1) % len(angles)] - angles[i]) % (2 * math.pi) for i in range(len(angles))]
+        if min(gaps) > 0.9:
+            eligible.append((float(rng.random()), n))
+    eligible.sort()
+    chosen = {n for u, n in eligible if u < C.ORGANIC_ROUNDABOUT_SHARE}
+    chosen.update(n for _, n in eligible[: C.ORGANIC_MIN_ROUNDABOUTS])
+    return chosen
+
+
 def organic_layout(seed: int, cols: int | None = None, rows: int | None = None) -> tuple[list[NodeDef], list[RoadDef]]:
     """The node/road layout of an ``organic`` city (``cols`` x ``rows`` lattice nodes, default from the calibration)."""
     cols = C.ORGANIC_LATTICE[0] if cols is None else cols
@@ -159,8 +185,8 @@ def organic_layout(seed: int, cols: int | None = None, rows: int | None = None) 
     pts: list[tuple[float, float]] = []
     for j in range(rows):
         for i in range(cols):
-            x = origin[0] + i * spacing + (j % 2) * spacing / 2 + rng.uniform(-18, 18)
-            y = origin[1] + j * spacing * 0.866 + rng.uniform(-18, 18)
+            x = origin[0] + i * spacing + (j % 2) * spacing / 2 + rng.uniform(-C.ORGANIC_JITTER_M, C.ORGANIC_JITTER_M)
+            y = origin[1] + j * spacing * 0.866 + rng.uniform(-C.ORGANIC_JITTER_M, C.ORGANIC_JITTER_M)
             idx[i, j] = len(pts)
             pts.append((x, y))
     edges: list[tuple[int, int]] = []
@@ -186,25 +212,23 @@ def organic_layout(seed: int, cols: int | None = None, rows: int | None = None) 
     pts, stubs = _add_stubs(pts, sorted(boundary)[::2], 80.0)
     all_edges = edges + stubs
     deg = _degrees(len(pts), all_edges)
+    rings = _roundabouts(rng, pts, all_edges, deg, n_core)
     nodes: list[NodeDef] = []
     for n, (x, y) in enumerate(pts):
         control = Control.NONE
-        roundabout = False
-        if n < n_core and deg[n] >= 3:
-            angles = sorted(
-                math.atan2(pts[o][1] - y, pts[o][0] - x) for a, b in all_edges if n in (a, b)
-                for o in [b if a == n else a]
-            )
-            gaps = [(angles[(i + 1) % len(angles)] - angles[i]) % (2 * math.pi) for i in range(len(angles))]
-            if deg[n] <= 5 and min(gaps) > 0.9 and rng.random() < 0.4:
-                roundabout = True
-            elif deg[n] >= 5:
+        if n < n_core and deg[n] >= 3 and n not in rings:
+            if deg[n] >= 5:
                 control = Control.SIGNAL
-            elif deg[n] == 4:
-                control = Control.SIGNAL if rng.random() < 0.5 else Control.ALL_STOP
             else:
-                control = Control.YIELD if rng.random() < 0.5 else Control.ALL_STOP
-        nodes.append(NodeDef(x, y, roundabout, control))
+                u = rng.random()
+                signal = C.ORGANIC_4WAY_SIGNAL_SHARE if deg[n] == 4 else 0.0
+                control = (
+                    Control.SIGNAL if u < signal
+                    else Control.ALL_STOP if u < signal + C.ORGANIC_ALL_STOP_SHARE
+                    else Control.MINOR_STOP if u < signal + C.ORGANIC_ALL_STOP_SHARE + C.MINOR_STOP_SHARE
+                    else Control.YIELD
+                )
+        nodes.append(NodeDef(x, y, n in rings, control))
     roads: list[RoadDef] = []
     for a, b in edges:
         two = rng.random() < 0.3

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from goalnet_data.geometry.polyline import arc_lengths, polyline_curvature
 from goalnet_data.map.controls import LightState, StopLineType
 from goalnet_data.sources.synthetic import calibration as C
-from goalnet_data.sources.synthetic.network import RoadNetwork, Turn
+from goalnet_data.sources.synthetic.network import CityStyle, RoadNetwork, Turn
 
 Array = NDArray[np.float64]
 
@@ -98,9 +98,10 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
     cums = tuple(arc_lengths(c) for c in centerlines)
     length = np.array([c[-1] for c in cums])
     speeds = []
+    local = C.ORGANIC_LOCAL_SPEED_MPS if net.style == CityStyle.ORGANIC else C.LOCAL_SPEED_MPS
     for lane, c in zip(net.lanes, centerlines, strict=True):
         if lane.road >= 0:
-            limit = C.ARTERIAL_SPEED_MPS if net.roads[lane.road].arterial else C.LOCAL_SPEED_MPS
+            limit = C.ARTERIAL_SPEED_MPS if net.roads[lane.road].arterial else local
         else:
             limit = C.ARTERIAL_SPEED_MPS
         kappa = np.abs(polyline_curvature(c)) if len(c) >= 3 else np.zeros(len(c))
@@ -186,4 +187,5 @@ def build_sim_map(net: RoadNetwork) -> SimMap:
 def turn_weight(net: RoadNetwork, lane: int) -> float:
     """Route-choice weight of entering ``lane``: straight on is preferred."""
     t = net.lanes[lane].turn
-    return {Turn.STRAIGHT: C.STRAIGHT_WEIGHT, Turn.LEFT: 1.0, Turn.RIGHT: 1.2, Turn.RING: 1.0}.get(t, 1.0)
+    straight = C.ORGANIC_STRAIGHT_WEIGHT if net.style == CityStyle.ORGANIC else C.STRAIGHT_WEIGHT
+    return {Turn.STRAIGHT: straight, Turn.LEFT: 1.0, Turn.RIGHT: 1.2, Turn.RING: 1.0}.get(t, 1.0)
