@@ -112,7 +112,7 @@ ORGANIC_ROUNDABOUT_SHARE = 0.0
 """Probability that an organic junction of 3 to 5 roads with wide enough angles is a roundabout."""
 ORGANIC_MIN_ROUNDABOUTS = 4
 """... and at least this many roundabouts per organic city (where that many junctions can be one)."""
-ORGANIC_4WAY_SIGNAL_SHARE = 0.5
+ORGANIC_4WAY_SIGNAL_SHARE = 0.2
 """Share of organic 4-way junctions with signals (5/6-way ones always have them)."""
 ORGANIC_ALL_STOP_SHARE = 0.1
 """Share of the other organic junctions (3/4-way) with all-way stops (then minor-road stops, then yield)."""
@@ -127,12 +127,14 @@ MINOR_STOP_SHARE = 0.45
 STRAIGHT_WEIGHT = 1.6
 """Route-choice weight of going straight on at a junction (left 1.0, right 1.2, ring 1.0)."""
 
-ORGANIC_STRAIGHT_WEIGHT = 2.0
+ORGANIC_STRAIGHT_WEIGHT = 1.6
 """The same weight in the organic city."""
 
 REQUEST_DECEL_X2_MPS2 = 8.0
 """A vehicle asks for a junction item within v^2 / this + :data:`REQUEST_MIN_M` of it (twice the braking used)."""
 REQUEST_MIN_M = 4.0
+CONTROL_SEEN_M = 70.0
+"""Red lights and stop signs closer than this are an obstacle at the stop line (drivers brake early and smoothly)."""
 REQUEST_FLOOR_M = 8.0
 """... and never farther out than needed: at least this distance."""
 DEADLOCK_S = 1.5

@@ -238,6 +238,14 @@ def simulate(
             d = e - (s[i] + half[i])
             request = max(v[i] * v[i] / C.REQUEST_DECEL_X2_MPS2 + C.REQUEST_MIN_M, C.REQUEST_FLOOR_M)
             if d > request:
+                # red lights and stop signs are seen from afar: drivers brake for them smoothly (no reservation)
+                if d < C.CONTROL_SEEN_M:
+                    if sm.light[lane] >= 0:
+                        state = sm.light_state(int(sm.light[lane]), t_abs)
+                        if state == LightState.RED or (state == LightState.YELLOW and d > v[i] * v[i] / 7.0 + 1.0):
+                            gate_gap[i] = d - 0.5
+                    elif sm.control[lane] == StopLineType.STOP_SIGN and stop_timer[i] < C.STOP_SIGN_DWELL_S:
+                        gate_gap[i] = d - 0.5
                 continue
             if lead_gap[i] < d:
                 gate_gap[i] = d - 0.5

@@ -16,6 +16,7 @@ from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.sources.nuscenes.build_source import NuScenesSource
 from goalnet_data.sources.synthetic import WorldConfig
 from goalnet_data.sources.synthetic.calibration import REAL_GOALS_RANGE, REAL_TARGETS
+from goalnet_data.sources.synthetic.network import CityStyle
 from goalnet_data.sources.synthetic.nuscenes_writer import write_nuscenes
 
 REPO = Path(__file__).resolve().parents[3]
@@ -27,8 +28,10 @@ SLACK = 1.5
 
 
 @pytest.mark.slow
-def test_small_default_world_is_inside_the_bands(tmp_path: Path) -> None:
-    write_nuscenes(WorldConfig(num_scenes=SCENES, seed=0), tmp_path / "raw", version="trainval")
+@pytest.mark.parametrize("style", [CityStyle.GRID, CityStyle.ORGANIC])
+def test_small_default_world_is_inside_the_bands(tmp_path: Path, style: CityStyle) -> None:
+    """Both cities (the default grid and City 2, organic) stay inside the bands."""
+    write_nuscenes(WorldConfig(style=style, num_scenes=SCENES, seed=0), tmp_path / "raw", version="trainval")
     build_dataset(NuScenesSource(tmp_path / "raw", "v1.0-trainval"), tmp_path / "ds", load_pipeline(None), workers=1)
     f = dataset_features(open_dataset(str(tmp_path / "ds")))
     assert f.eval_rows > 500
