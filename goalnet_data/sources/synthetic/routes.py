@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from goalnet_data.geometry.polygon import points_in_polygon
 from goalnet_data.sources.synthetic.arcline import connect, poses_array
+from goalnet_data.sources.synthetic.layout import LANE_WIDTH_M
 from goalnet_data.sources.synthetic.network import RoadNetwork
 from goalnet_data.sources.synthetic.simmap import SimMap, turn_weight
 
@@ -161,6 +162,23 @@ def _densify(
     )
 
 
+def _lanes_to_the_right(sm: SimMap, lane: int, p0: Array, yaw: float) -> int:
+    """How many parallel lanes of the same direction lie right of ``lane`` at ``p0`` (heading ``yaw``)."""
+    count, cur, seen = 0, lane, {lane}
+    while True:
+        right = None
+        for j in sm.parallel[cur]:
+            c = sm.centerlines[j]
+            q = c[int(np.argmin(np.hypot(*(c - p0).T)))]
+            if j not in seen and (q[0] - p0[0]) * math.sin(yaw) - (q[1] - p0[1]) * math.cos(yaw) > 0.5:
+                right = j
+                break
+        if right is None:
+            return count
+        count, cur = count + 1, right
+        seen.add(right)
+
+
 def make_noncompliant(sm: SimMap, rng: np.random.Generator, route: Route, at_m: float) -> Route:
     """Replace the route after ``at_m`` with a non-compliant manoeuvre (shoulder stop, U-turn or car park)."""
     i = min(int(at_m / ROUTE_STEP_M), len(route.xy) - 3)
@@ -211,7 +229,7 @@ def make_noncompliant(sm: SimMap, rng: np.random.Generator, route: Route, at_m: 
                 dd = c[k] - c[k - 1]
                 target = (x, y, math.atan2(dd[1], dd[0]))
     if kind == "shoulder":
-        off = 3.4
+        off = 3.4 + _lanes_to_the_right(sm, lane, p0, yaw) * LANE_WIDTH_M  # beyond the road's rightmost lane
         ahead = 18.0
         target = (
             p0[0] + ahead * math.cos(yaw) + off * math.sin(yaw),

@@ -84,7 +84,7 @@ class WorldConfig:
     spawn_radius_m: float = 220.0
     annotation_radius_m: tuple[float, float] = (80.0, 110.0)
     traffic_density: float = 1.0
-    noncompliant_share: float = 0.09
+    noncompliant_share: float = 0.12
     pedestrians: tuple[int, int] = (6, 28)
     crossers: tuple[int, int] = (0, 1)
     parking_occupancy: float = 0.65
@@ -181,10 +181,21 @@ class World:
 
 
 SCENES_PER_LOG = 8
+MANOEUVRE_SHOWN_M = 1.0
+"""A non-compliant manoeuvre counts (``map_compliant`` False) once an annotated keyframe is this far past its start."""
 CYCLIST_OFFSET_M = 1.35
 """Cyclists ride this far right of the lane centre; cars pass them rather than follow."""
 EGO_SIZE_M = (4.084, 1.730)
 """Ego length and width: the nuScenes Renault Zoe."""
+
+
+def _off_graph_span(route: Route) -> tuple[float, float]:
+    """Route arc lengths where it first leaves the lane graph and where it is back on a lane (inf, inf: compliant)."""
+    if route.compliant:
+        return math.inf, math.inf
+    k0 = int(np.argmax(route.lane < 0))
+    back = np.flatnonzero(route.lane[k0:] >= 0)
+    return k0 * ROUTE_STEP_M, (k0 + int(back[0])) * ROUTE_STEP_M if len(back) else math.inf
 
 
 def hex_token(*parts: object) -> str:
@@ -349,9 +360,10 @@ class _SceneMaker:
             ],
             n_t,
         )
-        # a manoeuvre counts only where the annotated part of the track shows it: the route off the lane graph
-        off_s = np.array([float(np.argmax(r.lane < 0)) * ROUTE_STEP_M if not r.compliant else np.inf for r in routes])
-        shown = s_kf > off_s[:, None] + 1.0
+        # a manoeuvre counts only where the annotated part of the track shows it: a keyframe on the route's part off
+        # the lane graph (a U-turn annotated only once back on a lane looks compliant, and is)
+        off = np.array([_off_graph_span(r) for r in routes]).reshape(-1, 2)
+        shown = (s_kf > off[:, :1] + MANOEUVRE_SHOWN_M) & (s_kf < off[:, 1:])
         return self._assemble(index, name, split, rng, timestamps, t_abs0 + t_kf, veh, routes, xs, ys, yaws, v_kf,
                               act, static, shown)
 
