@@ -15,9 +15,22 @@ and reported in ``results/realism/``):
 | turning share (App. D.1: end heading > 10 deg) | 29.5 % | +-5 points |
 | goals per actor (mean) | 2.38 (per-scene means 1.59 .. 4.37 over the 8 scenes with >= 50 rows) | inside 1.59 .. 4.37 |
 
-The measured grid city (24 scenes, seed 0): speed 6.68 / 13.95 m/s, 18.2 % below 0.5 m/s, displacement 41.9 /
-80.8 m, turning 29.1 %, 1.96 goals per actor: inside every band (main at 8cef9c2: 1.18 / 6.66 m/s, 42 %, 8.0 /
-36.5 m, 21.9 %). The organic city is inside the speed and stop bands but turns more (it is the rich City 2).
+Measured with ``bash scripts/realism_report.sh`` (24 scenes, seed 0; ``results/realism/``), both cities are
+inside every band:
+
+| statistic (eval rows) | grid (City 1) | organic (City 2) |
+|---|---:|---:|
+| speed median / p90 | 5.63 / 13.5 m/s | 6.90 / 13.8 m/s |
+| share below 0.5 m/s | 20.3 % | 16.7 % |
+| 6 s displacement median / p90 | 34.9 / 76.8 m | 33.4 / 76.5 m |
+| turning share | 29.6 % | 25.8 % |
+| goals per actor | 2.01 | 3.22 |
+
+(main at 8cef9c2, before any calibration: grid 1.18 / 6.66 m/s, 42 %, 8.0 / 36.5 m, 21.9 %; main at 51d5771: the
+organic city turned 46 % and covered 27.9 / 61.9 m.) Other seeds scatter: organic seed 1 turns 38-40 % and covers
+~28-30 m (outside), so the organic bands hold for seed 0 with little margin (turning and displacement median).
+The organic city keeps its richness: 5/6-way junctions (always signalised), at least
+:data:`ORGANIC_MIN_ROUNDABOUTS` roundabouts, lane drops, and about 1.6x the grid's goals per actor.
 
 What each group of constants controls and why it has its value:
 
@@ -38,9 +51,23 @@ What each group of constants controls and why it has its value:
   :data:`DEADLOCK_S`; reservations asked for within a braking-dependent distance (:data:`REQUEST_DECEL_X2_MPS2`);
 - stop signs: a full stop (below :data:`STOP_SIGN_SPEED_MPS` close to the line) for :data:`STOP_SIGN_DWELL_S`, then
   go when the junction is free; :data:`ALL_STOP_SHARE` all-way stops among the grid's local junctions;
+- red lights and stop signs are seen from :data:`CONTROL_SEEN_M` (drivers brake for them smoothly instead of
+  meeting a closed gate a few metres before the line, which made hard braking and stop-and-go micro-stops);
 - geometry: block lengths (:data:`GRID_BLOCK_X_M`), organic lattice spacing and curviness: how often traffic meets
   a junction;
-- route choice: the weight of going straight on at a junction (:data:`STRAIGHT_WEIGHT`: the turning share).
+- the organic city (City 2) has its own constants: its App. D.1 turning share was 46 % because a quarter of its
+  6 s futures crossed one of 11 roundabouts and its 215 m links put a junction into most futures; now a 5 x 7
+  lattice at 265 m (:data:`ORGANIC_LATTICE`, :data:`ORGANIC_SPACING_M`), roundabouts only at
+  :data:`ORGANIC_MIN_ROUNDABOUTS` junctions (:data:`ORGANIC_ROUNDABOUT_SHARE` beyond that), signals at 5/6-way
+  and :data:`ORGANIC_4WAY_SIGNAL_SHARE` of the 4-way junctions, few all-way stops (:data:`ORGANIC_ALL_STOP_SHARE`;
+  every all-way stop slowed every vehicle: the displacement gap), and a faster one-lane road class
+  (:data:`ORGANIC_LOCAL_SPEED_MPS`);
+- route choice: the weight of going straight on at a junction (:data:`STRAIGHT_WEIGHT`, organic
+  :data:`ORGANIC_STRAIGHT_WEIGHT`: the turning share).
+
+Still off (``results/realism/README.md``): stop durations (most synthetic stop runs are the first row of a track,
+whose speed is unknown; real tracks more often start in a long wait), lane changes (grid 3.0 %, organic 0.5 %
+against 6.4 %), longitudinal acceleration (synthetic eval rows brake more: median -0.16 / -0.43 m/s^2 against 0.0).
 """
 
 from __future__ import annotations
