@@ -6,6 +6,7 @@ import pytest
 
 from goalnet_data.geometry.arcline import principal_value
 from goalnet_data.map.controls import StopLineType
+from goalnet_data.sources.synthetic import calibration as C
 from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import CANVAS_EDGE_M, CityStyle, JunctionKind, RoadNetwork, Turn
 
@@ -94,3 +95,11 @@ def test_same_seed_same_map_different_seed_different_map() -> None:
     a, b, c = build_city(CityStyle.ORGANIC, 4), build_city(CityStyle.ORGANIC, 4), build_city(CityStyle.ORGANIC, 5)
     assert [lane.paths for lane in a.lanes] == [lane.paths for lane in b.lanes]
     assert [lane.paths for lane in a.lanes] != [lane.paths for lane in c.lanes]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_every_organic_city_keeps_roundabouts_and_big_junctions(seed: int) -> None:
+    """City 2 stays rich for any seed: the calibrated minimum of roundabouts, and 5/6-way junctions."""
+    kinds = Counter(j.kind for j in build_city(CityStyle.ORGANIC, seed).junctions)
+    assert kinds[JunctionKind.ROUNDABOUT] >= C.ORGANIC_MIN_ROUNDABOUTS
+    assert kinds[JunctionKind.FIVE_WAY] + kinds[JunctionKind.SIX_WAY] >= 3
