@@ -64,8 +64,9 @@ class WorldConfig:
         annotation_radius_m: agents farther than this from the ego are not annotated (range of (min, max)).
         traffic_density: scales the number of vehicles.
         noncompliant_share: probability that a moving vehicle's route leaves the lane graph (shoulder, U-turn,
-            car park); the manoeuvre shows in most annotated tracks, so about 8 % of the moving vehicles' tracks
-            are not map-compliant.
+            car park); a track is flagged only where an annotated keyframe lies on the manoeuvre, so about 8-10 %
+            of the moving vehicles' tracks are not map-compliant in the grid city, about 5 % in the organic one
+            (fewer two-lane roads for U-turns; measured on 24 scenes, seed 0).
         pedestrians: range of pedestrians per scene walking or standing on sidewalks.
         crossers: range of pedestrians per scene crossing the road on ped crossings (vehicles yield to them).
         parking_occupancy: share of parking spots taken.
