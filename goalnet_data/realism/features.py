@@ -11,8 +11,9 @@ Features (units in the names; all in the actor frame of the row, +x along the he
 - ``displacement_6s_m``: ``future_displacement_m``.
 - ``stopped``: 1 where speed < :data:`STOPPED_MPS` (the issue's "share below 0.5 m/s").
 - ``stop_duration_s``: lengths of the runs of consecutive stopped rows of one actor, over *all* non-parked rows
-  (not only evaluation rows, whose selection would cut the runs); rows more than :data:`MAX_ROW_GAP_US` apart
-  break a run. Runs cut by the first or last row of a track are included, so short scenes shorten them.
+  with a speed estimate (``velocity_valid``: an actor's first row has none and stores speed 0, which is not a
+  stop) - not only evaluation rows, whose selection would cut the runs; rows more than :data:`MAX_ROW_GAP_US`
+  apart break a run. Runs cut by the first or last row of a track are included, so short scenes shorten them.
 - ``time_headway_s``: gap to the leader / own speed, for rows at >= :data:`HEADWAY_MIN_SPEED_MPS`. The leader is
   the closest stored neighbour ahead (x > 0) within :data:`LEADER_LATERAL_M` of the heading line, heading within
   :data:`LEADER_YAW_RAD`, at most :data:`LEADER_MAX_M` ahead; the gap is bumper to bumper (both half lengths off).
@@ -230,12 +231,14 @@ def _batch_features(b: pa.RecordBatch | pa.Table) -> dict[str, Array]:
     """Per-row features of the evaluation rows of one batch, plus the stop series columns of all rows."""
     keep = eval_mask(b)
     speed_all = _col(b, "speed_mps").astype(np.float64)
-    parked = _col(b, "is_parked").astype(bool)
+    # rows without a speed estimate (an actor's first observation, the row after a gap) store speed 0: they are
+    # left out of the stop series rather than counted as stopped
+    moving = ~_col(b, "is_parked").astype(bool) & _col(b, "velocity_valid").astype(bool)
     series = {
-        "_scene": _col(b, "scene_id")[~parked].astype(str),
-        "_actor": _col(b, "actor_id")[~parked].astype(str),
-        "_ts": _col(b, "timestamp_us")[~parked].astype(np.int64),
-        "_stopped": (speed_all[~parked] < STOPPED_MPS).astype(np.float64),
+        "_scene": _col(b, "scene_id")[moving].astype(str),
+        "_actor": _col(b, "actor_id")[moving].astype(str),
+        "_ts": _col(b, "timestamp_us")[moving].astype(np.int64),
+        "_stopped": (speed_all[moving] < STOPPED_MPS).astype(np.float64),
     }
     e = b.filter(pa.array(keep))
     speed = _col(e, "speed_mps").astype(np.float64)

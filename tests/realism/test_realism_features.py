@@ -138,3 +138,21 @@ def test_dataset_features(toy: Path) -> None:
     assert f.values["stopped"].mean() == pytest.approx((speed < 0.5).mean())
     for name in ("stopped", "turning", "lane_change", "follows_goal"):
         assert set(np.unique(f.values[name])) <= {0.0, 1.0}
+
+
+def test_stop_series_leaves_out_rows_without_a_speed(toy: Path) -> None:
+    table = open_dataset(str(toy)).read_all()
+
+    def col(name: str) -> np.ndarray:
+        return np.asarray(table.column(name).to_numpy(zero_copy_only=False))
+
+    parked, vel_ok, speed = col("is_parked").astype(bool), col("velocity_valid").astype(bool), col("speed_mps")
+    assert (~parked & ~vel_ok).any() and (speed[~vel_ok] == 0).all()  # first observations store speed 0
+    scene, actor, ts = col("scene_id").astype(str), col("actor_id").astype(str), col("timestamp_us")
+
+    def runs(keep: np.ndarray) -> list[float]:
+        return sorted(stop_durations(scene[keep], actor[keep], ts[keep], speed[keep] < 0.5).tolist())
+
+    got = sorted(dataset_features(open_dataset(str(toy))).values["stop_duration_s"].tolist())
+    assert got == runs(~parked & vel_ok)
+    assert got != runs(~parked)  # counting the speed-less first rows as stopped adds runs
