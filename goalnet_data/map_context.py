@@ -169,12 +169,31 @@ def simplify_polyline(points: Array, tolerance_m: float) -> NDArray[np.bool_]:
     return keep
 
 
+_RESAMPLED: list[tuple[LaneGraph, float, float, Array, IntArray]] = []
+"""The last lane graph's resampled lanes: the scenes of one map share its LaneGraph object (the readers parse a
+map once per process), so a build resamples each map once per worker, not once per scene."""
+
+
 def _resample_lanes(lanes: LaneGraph, spacing_m: float, tolerance_m: float = 0.0) -> tuple[Array, IntArray]:
     """All centerlines resampled every ``spacing_m`` (end points kept), then simplified to ``tolerance_m``.
+
+    Cached for the last lane graph object (read-only arrays): the result depends only on it and the two values.
 
     Returns:
         ``(points (Q, 2), offsets (N + 1,))``, every lane >= 2 points.
     """
+    for graph, spacing, tolerance, pts, offsets in _RESAMPLED:
+        if graph is lanes and spacing == spacing_m and tolerance == tolerance_m:
+            return pts, offsets
+    pts, offsets = _resample_lanes_uncached(lanes, spacing_m, tolerance_m)
+    pts.setflags(write=False)
+    offsets.setflags(write=False)
+    _RESAMPLED[:] = [(lanes, spacing_m, tolerance_m, pts, offsets)]
+    return pts, offsets
+
+
+def _resample_lanes_uncached(lanes: LaneGraph, spacing_m: float, tolerance_m: float) -> tuple[Array, IntArray]:
+    """:func:`_resample_lanes` without the cache."""
     n = len(lanes)
     if n == 0:
         return np.zeros((0, 2)), np.zeros(1, np.int64)
@@ -265,26 +284,24 @@ class MapContextBuilder:
         self.points, self.offsets = _resample_lanes(lanes, cfg.lane_spacing_m, cfg.lane_tolerance_m)
         # lane bounding boxes of the resampled points (they lie on the centerline, so within its bbox)
         self.lane_bbox = lanes.bbox
-        segs = [stop_line_segment(s) for s in scene.stop_lines]
-        segs += [np.stack([light.position, light.position]) for light in scene.traffic_lights]
-        kinds = [_KIND_OF_STOP_LINE[s.type].value for s in scene.stop_lines]
-        kinds += [ControlKind.TRAFFIC_LIGHT.value] * len(scene.traffic_lights)
-        self.control_world = np.array(segs, dtype=np.float64).reshape(-1, 2, 2)
-        self.control_kind = np.array(kinds, dtype=np.int8)
+        self.control_world, self.control_kind = _controls(scene.stop_lines, scene.traffic_lights)
         self.polygons = [(p, PolygonKind.CROSSWALK.value) for p in scene.crosswalks]
         self.polygons += [(p, PolygonKind.DRIVABLE_AREA.value) for p in scene.drivable_areas]
         self.lights: tuple[TrafficLight, ...] = scene.traffic_lights
-        self._light_lanes = [
+        light_lanes = [
             np.array([lanes.index_of[i] for i in light.lane_ids if i in lanes.index_of], dtype=np.int64)
             for light in self.lights
         ]
+        # (light, lane) pairs: a lane's rank is the maximum over its lights (np.maximum.at, one call per time)
+        self._pair_light = np.repeat(np.arange(len(light_lanes), dtype=np.int64), [len(i) for i in light_lanes])
+        self._pair_lane = np.concatenate(light_lanes) if light_lanes else np.zeros(0, np.int64)
 
     def lane_lights(self, timestamp_us: int) -> NDArray[np.int8]:
         """(N,) int8 LightState of every lane at the time (the most restrictive of its lights; UNKNOWN: none)."""
         rank = np.zeros(len(self.lanes), dtype=np.int64)
-        for light, idx in zip(self.lights, self._light_lanes, strict=True):
-            if len(idx):
-                rank[idx] = np.maximum(rank[idx], _LIGHT_RANK[light.state_at(timestamp_us).value])
+        if len(self._pair_lane):
+            light_rank = _LIGHT_RANK[[light.state_at(timestamp_us).value for light in self.lights]]
+            np.maximum.at(rank, self._pair_lane, light_rank[self._pair_light])
         inverse = np.argsort(_LIGHT_RANK)  # rank -> LightState value
         out: NDArray[np.int8] = inverse[rank].astype(np.int8)
         return out
@@ -405,6 +422,24 @@ class MapContextBuilder:
             "map_polygon_xy": pa.ListArray.from_arrays(ro, inner),
             "map_polygon_kind": pa.ListArray.from_arrays(ro, pa.array(np.array(kinds, dtype=np.int8))),
         }
+
+
+_STOP_SEGMENTS: list[tuple[Sequence[StopLine], Array, NDArray[np.int8]]] = []
+"""The last map's stop-line segments (the scenes of a map share the reader's stop-line tuple)."""
+
+
+def _controls(stop_lines: Sequence[StopLine], lights: Sequence[TrafficLight]) -> tuple[Array, NDArray[np.int8]]:
+    """(C, 2, 2) world segments and (C,) int8 kinds of the stop lines (cached per map), then the lights."""
+    if _STOP_SEGMENTS and _STOP_SEGMENTS[0][0] is stop_lines:
+        stop_world, stop_kind = _STOP_SEGMENTS[0][1:]
+    else:
+        stop_world = np.array([stop_line_segment(s) for s in stop_lines], dtype=np.float64).reshape(-1, 2, 2)
+        stop_kind = np.array([_KIND_OF_STOP_LINE[s.type].value for s in stop_lines], dtype=np.int8)
+        _STOP_SEGMENTS[:] = [(stop_lines, stop_world, stop_kind)]
+    light_world = np.array([np.stack([g.position, g.position]) for g in lights], dtype=np.float64).reshape(-1, 2, 2)
+    world = np.concatenate([stop_world, light_world])
+    kind = np.concatenate([stop_kind, np.full(len(lights), ControlKind.TRAFFIC_LIGHT.value, dtype=np.int8)])
+    return world, kind
 
 
 def quantize(xy: Array, config: MapContextConfig) -> F32:
