@@ -241,7 +241,6 @@ def _project_prepared(
     s0 = prep.seg_start - origin  # (..., S, 2)
     v = prep.seg_vec  # (..., S, 2)
     len2 = prep.seg_len**2  # (..., S)
-    qv = q @ np.swapaxes(v, -1, -2)  # (..., T, S)
     sv = np.einsum("...si,...si->...s", s0, v)  # (..., S)
     n_seg = v.shape[-2]
     if extend_ends:
@@ -251,12 +250,15 @@ def _project_prepared(
     else:
         lower = np.zeros(lead + (n_seg,))
         upper = np.ones(lead + (n_seg,))
-    search = _closest_segment if blocked else _closest_segment_dense
-    k = search(q, s0, v, len2, qv, sv, lower, upper, prep.seg_valid)
+    if blocked:  # the (q . v) products a block at a time: no (..., T, S) array
+        k, qv_k = _closest_segment(q, s0, v, len2, sv, lower, upper, prep.seg_valid)
+    else:
+        qv = q @ np.swapaxes(v, -1, -2)  # (..., T, S)
+        k = _closest_segment_dense(q, s0, v, len2, qv, sv, lower, upper, prep.seg_valid)
+        qv_k = np.take_along_axis(qv, k[..., None], axis=-1)[..., 0]
     # the closest point on segment k: the same elementwise operations as in the search, so bit for bit the
     # values that chose k
     kk = k[..., None]
-    qv_k = np.take_along_axis(qv, kk, axis=-1)[..., 0]
     sv_k = np.take_along_axis(np.broadcast_to(sv, k.shape[:-1] + (n_seg,)), k, axis=-1)
     tk = np.clip(
         (qv_k - sv_k) / np.take_along_axis(len2, k, axis=-1),
@@ -295,32 +297,39 @@ def _closest_segment_dense(
 
 
 def _closest_segment(
-    q: Array, s0: Array, v: Array, len2: Array, qv: Array, sv: Array, lower: Array, upper: Array, seg_valid: BoolArray
-) -> IntArray:
+    q: Array, s0: Array, v: Array, len2: Array, sv: Array, lower: Array, upper: Array, seg_valid: BoolArray
+) -> tuple[IntArray, Array]:
     """:func:`_closest_segment_dense`, bit for bit, in cache-sized blocks of paths with in-place operations.
 
-    The (T, S) temporaries of a whole batch are far larger than the CPU caches, so the exhaustive version is
-    memory bound; here every step runs on a block that fits in L2 and reuses its buffers. Each value is
-    produced by the same IEEE operations on the same operands (only commuted: ``a + b`` as ``b + a``), so
-    the minimum, the ties and the chosen index are identical.
+    The (T, S) temporaries of a whole batch are far larger than the CPU caches (and, fresh, cost a page fault
+    per 4 KiB), so the exhaustive version is memory bound; here every step runs on a block that fits in L2 and
+    reuses its buffers, the (q . v) products included: the batched matrix product runs one path at a time
+    either way, so a block's products are those of the whole batch. Each value is produced by the same IEEE
+    operations on the same operands (only commuted: ``a + b`` as ``b + a``), so the minimum, the ties and the
+    chosen index are identical.
+
+    Returns:
+        ``(k, qv_k)``: (..., T) the chosen segment and the (q . v) product of each point with it.
     """
-    lead = qv.shape[:-2]
-    n_t, n_seg = qv.shape[-2:]
+    lead = tuple(np.broadcast_shapes(q.shape[:-2], v.shape[:-2]))
+    n_t, n_seg = q.shape[-2], v.shape[-2]
     n_b = int(np.prod(lead, dtype=np.int64))
     out = np.empty((n_b, n_t), dtype=np.int64)
+    out_qv = np.empty((n_b, n_t))
     if n_b == 0 or n_t == 0:
-        return out.reshape(lead + (n_t,))
+        return out.reshape(lead + (n_t,)), out_qv.reshape(lead + (n_t,))
 
     def flat(a: NDArray[Any], tail: tuple[int, ...]) -> NDArray[Any]:
         return np.broadcast_to(a, lead + tail).reshape((n_b,) + tail)
 
     qf, s0f, vf = flat(q, (n_t, 2)), flat(s0, (n_seg, 2)), flat(v, (n_seg, 2))
-    qvf, svf, len2f = flat(qv, (n_t, n_seg)), flat(sv, (n_seg,)), flat(len2, (n_seg,))
+    svf, len2f = flat(sv, (n_seg,)), flat(len2, (n_seg,))
     lof, hif, okf = flat(lower, (n_seg,)), flat(upper, (n_seg,)), flat(seg_valid, (n_seg,))
     step = max(1, _BLOCK_ELEMENTS // (n_t * n_seg))
     for lo in range(0, n_b, step):
         hi = min(n_b, lo + step)
-        t = np.subtract(qvf[lo:hi], svf[lo:hi, None, :])  # (q . v) - (s0 . v)
+        qv = qf[lo:hi] @ np.swapaxes(vf[lo:hi], -1, -2)  # (b, T, S)
+        t = np.subtract(qv, svf[lo:hi, None, :])  # (q . v) - (s0 . v)
         t /= len2f[lo:hi, None, :]
         np.clip(t, lof[lo:hi, None, :], hif[lo:hi, None, :], out=t)
         dx = t * vf[lo:hi, None, :, 0]
@@ -339,8 +348,10 @@ def _closest_segment(
         thr = 1.0 + best
         thr *= _TIE_REL
         thr += best  # best + tie_rel * (1 + best)
-        out[lo:hi] = np.argmax(dx <= thr, axis=-1)
-    return out.reshape(lead + (n_t,))
+        k = np.argmax(dx <= thr, axis=-1)
+        out[lo:hi] = k
+        out_qv[lo:hi] = np.take_along_axis(qv, k[..., None], axis=-1)[..., 0]
+    return out.reshape(lead + (n_t,)), out_qv.reshape(lead + (n_t,))
 
 
 def world_from_path(
