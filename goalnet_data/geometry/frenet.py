@@ -331,7 +331,8 @@ def _closest_segment(
         qv = qf[lo:hi] @ np.swapaxes(vf[lo:hi], -1, -2)  # (b, T, S)
         t = np.subtract(qv, svf[lo:hi, None, :])  # (q . v) - (s0 . v)
         t /= len2f[lo:hi, None, :]
-        np.clip(t, lof[lo:hi, None, :], hif[lo:hi, None, :], out=t)
+        np.maximum(t, lof[lo:hi, None, :], out=t)  # np.clip's values (t is never NaN), twice as fast with
+        np.minimum(t, hif[lo:hi, None, :], out=t)  # array bounds; only the sign of a zero t may differ (squared)
         dx = t * vf[lo:hi, None, :, 0]
         dx += s0f[lo:hi, None, :, 0]
         np.subtract(qf[lo:hi, :, None, 0], dx, out=dx)
