@@ -174,10 +174,53 @@ def _enumerate_sequences(
     return out, capped
 
 
+_SAMPLE_BLOCK = 1024
+"""Paths sampled together in :func:`_sample`: every (paths, points) temporary of a block stays cache-sized
+(a whole ladder batch is 10k paths; its fresh temporaries cost more in page faults than in arithmetic)."""
+
+
 def _sample(
     graph: LaneGraph, seqs: list[list[int]], start_along: Array, num_points: int, spacing_m: float
 ) -> tuple[Array, NDArray[np.bool_], Array, Array]:
-    """Sample every sequence at along-track j * spacing; returns points, valid, length, lane starts (padded)."""
+    """Sample every sequence at along-track j * spacing; returns points, valid, length, lane starts (padded).
+
+    Row by row the same operations as one call over all sequences (each row depends only on its own sequence),
+    a block of :data:`_SAMPLE_BLOCK` rows at a time. ``lane_start[p, k]`` is defined for k < len(seqs[p]).
+    """
+    n_paths = len(seqs)
+    if n_paths <= _SAMPLE_BLOCK:
+        return _sample_block(graph, seqs, start_along, num_points, spacing_m, None)[:4]
+    pts = np.empty((n_paths, num_points, 2))
+    valid = np.empty((n_paths, num_points), dtype=bool)
+    total = np.empty(n_paths)
+    lane_start = np.zeros((n_paths, max(len(q) for q in seqs)))
+    blocks = [(lo, min(n_paths, lo + _SAMPLE_BLOCK)) for lo in range(0, n_paths, _SAMPLE_BLOCK)]
+    plain: list[tuple[int, int]] = []
+    for lo, hi in blocks:
+        *out, overshoot = _sample_block(graph, seqs[lo:hi], start_along[lo:hi], num_points, spacing_m, None)
+        pts[lo:hi], valid[lo:hi], total[lo:hi] = out[:3]
+        lane_start[lo:hi, : out[3].shape[1]] = out[3]
+        if not overshoot:
+            plain.append((lo, hi))
+    if len(plain) < len(blocks):  # one call adds the (zero) overshoot everywhere once any point has one: the
+        for lo, hi in plain:  # sign of a -0.0 coordinate may change with it, so do exactly that
+            pts[lo:hi] = _sample_block(graph, seqs[lo:hi], start_along[lo:hi], num_points, spacing_m, True)[0]
+    return pts, valid, total, lane_start
+
+
+def _sample_block(
+    graph: LaneGraph,
+    seqs: list[list[int]],
+    start_along: Array,
+    num_points: int,
+    spacing_m: float,
+    add_overshoot: bool | None,
+) -> tuple[Array, NDArray[np.bool_], Array, Array, bool]:
+    """:func:`_sample` of a few sequences in one array program; also whether a sample overshot its path's end.
+
+    ``add_overshoot``: None adds the straight continuation past a path's end where a sample overshoots; True
+    adds it (zero where nothing overshoots) even when none does.
+    """
     n_paths = len(seqs)
     k_max = max(len(s) for s in seqs)
     n_lanes = np.array([len(s) for s in seqs], dtype=np.int64)
@@ -215,12 +258,13 @@ def _sample(
     c0, c1 = graph.cum_m[seg], graph.cum_m[seg + 1]
     frac = np.clip((local - c0) / (c1 - c0), 0.0, 1.0)[..., None]
     pts = graph.points[seg] + frac * (graph.points[seg + 1] - graph.points[seg])
-    if (overshoot > 0).any():
+    overshot = bool((overshoot > 0).any())
+    if overshot or add_overshoot:
         d = graph.points[last] - graph.points[last - 1]
         d /= np.hypot(d[..., 0], d[..., 1])[..., None]
         pts = pts + overshoot[..., None] * d
     valid = along[None, :] <= total[:, None] + 1e-9
-    return pts, valid, total, lane_start
+    return pts, valid, total, lane_start, overshot
 
 
 def propose_goals(

@@ -262,3 +262,40 @@ def test_capped_rows_are_flagged_in_the_shards_and_counted(tmp_path: Path) -> No
     np.testing.assert_array_equal(flag[sel], full.counts() > 1)
     st = read_manifest(tmp_path / "ds").raw["statistics"]
     assert st["goals_capped_rows"] == int(flag.sum()) == st["goal_paths_truncated_actors"]
+
+
+@pytest.mark.parametrize("block", [1, 3, 7])
+def test_blocked_sampling_is_bit_identical_to_one_call(block: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """_sample in blocks of rows equals one array program over all rows, byte for byte, when some blocks
+    overshoot a path's end and others do not: one call adds the (zero) continuation to every sample once any
+    overshoots, which turns a -0.0 coordinate into +0.0 where its lane's last segment points to +x."""
+    from goalnet_data import goals
+
+    specs = crossover_ladder(sections=12)
+    specs += [
+        LaneSpec("dead_end", straight([0.0, 50.0], [30.0, 50.0]), successors=[]),
+        LaneSpec("nz_1", np.array([[-0.0, -20.0], [-5.0, -15.0], [10.0, -10.0]]), successors=["nz_2"]),
+        LaneSpec("nz_2", np.array([[10.0, -10.0], [90.0, -10.0]])),
+    ]
+    graph = LaneGraph.from_specs(specs)
+    walk = goals._Walk(graph.length_m.tolist(), graph.successor_offsets.tolist(), graph.successor_index.tolist())
+    seqs: list[list[int]] = []
+    starts: list[float] = []
+    for x, y in [(5.5, -1.0), (0.0, -20.0), (2.0, 50.0), (40.0, 3.5), (0.0, -20.0)]:
+        _, near = graph.lanes_within_many(np.array([[x, y]]), 2.0)
+        for lane, along in zip(near.indices.tolist(), near.along_m.tolist(), strict=True):
+            found, _ = goals._enumerate_sequences(walk, lane, along, 79.0, 1024)
+            seqs += found
+            starts += [along] * len(found)
+    start = np.array(starts)
+    nz = [i for i, q in enumerate(seqs) if graph.lane_ids[q[0]] == "nz_1"]
+    alone = goals._sample_block(graph, [seqs[nz[0]]], start[nz[:1]], 80, 1.0, None)
+    assert not alone[4] and np.signbit(alone[0][0, 0, 0])  # on its own: no overshoot, x = -0.0 kept
+    ref = goals._sample_block(graph, seqs, start, 80, 1.0, None)
+    assert ref[4] and not np.signbit(ref[0][nz[0], 0, 0])  # with the dead end in the same call: +0.0
+    monkeypatch.setattr(goals, "_SAMPLE_BLOCK", block)
+    got = goals._sample(graph, seqs, start, 80, 1.0)
+    for a, b in zip(got[:3], ref[:3], strict=True):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    used = np.arange(ref[3].shape[1])[None, :] < np.array([len(q) for q in seqs])[:, None]
+    assert got[3][used].tobytes() == ref[3][used].tobytes()
