@@ -214,12 +214,15 @@ def path_rasters(
     first_in_cell = np.ones(len(cell_of_sample), dtype=bool)
     first_in_cell[1:] = cell_of_sample[1:] != cell_of_sample[:-1]
     use = first_in_cell & (cell_of_sample < n_a)
-    raster[:, RasterChannel.CURVATURE, cell_of_sample[use], :] = kappa[:, use, None].astype(np.float32)
+    cells = cell_of_sample[use]
+    if np.array_equal(cells, np.arange(len(cells))):  # one sample per cell from the first (1 m points, 1 m cells)
+        raster[:, RasterChannel.CURVATURE, : len(cells), :] = kappa[:, use, None].astype(np.float32)
+    else:
+        raster[:, RasterChannel.CURVATURE, cells, :] = kappa[:, use, None].astype(np.float32)
 
-    # path bounding boxes, for cheap prefilters: (P, 2) min and max over valid points
-    big = np.where(valid[..., None], pts, np.nan)
-    pmin = np.nanmin(big, axis=1)
-    pmax = np.nanmax(big, axis=1)
+    # path bounding boxes, for cheap prefilters: (P, 2) min and max over valid points (a prefix of >= 2)
+    pmin = np.where(valid[..., None], pts, np.inf).min(axis=1)
+    pmax = np.where(valid[..., None], pts, -np.inf).max(axis=1)
     half_cross = 0.5 * n_c * cs
 
     # neighbours: project the centres of those near the path onto it

@@ -219,6 +219,9 @@ def path_from_world_masked(
     n_out = int(count.sum())
     along, cross, segment = np.zeros(n_out), np.zeros(n_out), np.zeros(n_out, dtype=np.int64)
     rows = np.flatnonzero(count)
+    if len(rows):  # each path with points validated and prepared once; a bucket gathers its prepared values
+        _points(q[m], "points")
+        prep = _prepare(p_in[rows], None if valid is None else valid[rows], rows.shape)
     # paths bucketed by their number of points (1, 2, 3-4, 5-8, ...) so that padding stays under half a bucket
     bucket = np.ceil(np.log2(count[rows])).astype(np.int64)
     for b in np.unique(bucket).tolist():
@@ -226,7 +229,12 @@ def path_from_world_masked(
         slot = np.argsort(~m[rb], axis=1, kind="stable")[:, : int(count[rb].max())]  # selected first, in k order
         filled = np.arange(slot.shape[1])[None, :] < count[rb, None]
         slot = np.where(filled, slot, slot[:, :1])
-        proj = path_from_world(q[rb[:, None], slot], p_in[rb], None if valid is None else valid[rb], extend_ends)
+        at = np.searchsorted(rows, rb)  # rb's positions among the prepared rows
+        gathered = _Prepared(  # the projection needs only the first point of each path (its local origin)
+            prep.path[at, :1], prep.seg_start[at], prep.seg_vec[at], prep.seg_len[at], prep.seg_valid[at], prep.cum[at],
+            prep.n_valid[at],
+        )  # fmt: skip
+        proj = _project_prepared(q[rb[:, None], slot], gathered, rb.shape, extend_ends, True)
         pos = (start[rb, None] + np.arange(slot.shape[1])[None, :])[filled]
         along[pos], cross[pos], segment[pos] = proj.along_m[filled], proj.cross_m[filled], proj.segment[filled]
     return PathCoordinates(along, cross, segment)
