@@ -282,3 +282,45 @@ def test_rows_carry_the_context_and_it_contains_every_goal_path_start() -> None:
                 np.testing.assert_allclose(past[r, k, j] + cur[r, k], local, atol=2 * CFG.quantum_m)
                 compared += 1
     assert compared > 20
+
+
+def test_scenes_of_one_map_reuse_its_prepared_lanes_and_stop_lines() -> None:
+    """Scenes sharing the reader's LaneGraph and stop-line tuple reuse the resampled lanes and stop segments
+    (same arrays); each scene keeps its own lights; the columns equal those of a freshly prepared map."""
+    from goalnet_data import map_context as mc
+
+    specs = [
+        LaneSpec("a", np.array([[-60.0, 0.0], [0.0, 1.0], [20.0, 8.0], [60.0, 9.0]]), successors=("b",)),
+        LaneSpec("b", straight([60.0, 9.0], [90.0, 9.0])),
+    ]
+    graph = LaneGraph.from_specs(specs)
+    stops = (StopLine("s", np.array([[10.0, -3.0], [10.5, -3.0], [10.5, 3.0], [10.0, 3.0]]), StopLineType.STOP_SIGN),)
+    light_1 = TrafficLight("g1", [5.0, 1.0], ("a",), np.array([0]), np.array([1], np.int8))
+    light_2 = TrafficLight("g2", [-5.0, 2.0], ("a",), np.array([0]), np.array([3], np.int8))
+    tracks = lane_following_tracks(graph, 1, 4, seed=0)
+    s1 = Scene("one", "m", tracks, graph, stop_lines=stops, traffic_lights=(light_1,))
+    s2 = Scene("two", "m", tracks, graph, stop_lines=stops, traffic_lights=(light_2,))
+    cfg = dataclasses.replace(CFG, lane_tolerance_m=0.05)
+    b1, b2 = MapContextBuilder(s1, cfg), MapContextBuilder(s2, cfg)
+    assert b2.points is b1.points and b2.offsets is b1.offsets  # resampled once for the map
+    assert not b1.points.flags.writeable
+    poses = np.array([[0.0, 0.0, 0.1], [30.0, 5.0, 0.3]])
+    # a copy of the graph is another object: prepared afresh, with equal results
+    fresh_graph = LaneGraph.from_specs(specs)
+    fresh_scene = Scene("two", "m", tracks, fresh_graph, stop_lines=stops, traffic_lights=(light_2,))
+    fresh = MapContextBuilder(fresh_scene, cfg)
+    assert fresh.points is not b2.points
+    np.testing.assert_array_equal(fresh.points, b2.points)
+    expect = mc._resample_lanes_uncached(graph, cfg.lane_spacing_m, cfg.lane_tolerance_m)
+    np.testing.assert_array_equal(b2.points, expect[0])
+    np.testing.assert_array_equal(b2.offsets, expect[1])
+    t2, t_fresh = table_of(b2, poses, [10, 10]), table_of(fresh, poses, [10, 10])
+    assert t2.equals(t_fresh)
+    # each scene's own light: scene one's control list holds g1 at (5, 1), scene two's g2 at (-5, 2)
+    c1 = map_context_from_table(table_of(b1, poses[:1], [10]), 0)
+    c2 = map_context_from_table(table_of(b2, poses[:1], [10]), 0)
+    assert c1.control_kind.tolist() == c2.control_kind.tolist() == [ControlKind.STOP_SIGN.value,
+                                                                     ControlKind.TRAFFIC_LIGHT.value]  # fmt: skip
+    assert c1.control_xy[1, 0, 0] > 0 > c2.control_xy[1, 0, 0]
+    assert dict(zip(c1.lane_ids, c1.lane_light.tolist(), strict=True))["a"] == LightState.RED.value
+    assert dict(zip(c2.lane_ids, c2.lane_light.tolist(), strict=True))["a"] == LightState.GREEN.value

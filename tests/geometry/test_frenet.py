@@ -292,3 +292,31 @@ def test_masked_variant_equals_one_projection_per_point() -> None:
     assert none.along_m.shape == (0,) and none.segment.dtype == np.int64
     with pytest.raises(ValueError, match=r"\(P, K\)"):
         path_from_world_masked(pts, mask[:, :2], paths, valid)
+
+
+@settings(max_examples=40, deadline=None)
+@given(batches(), st.booleans(), st.integers(1, 5))
+def test_masked_variant_with_equal_counts_is_bit_identical_to_one_call(
+    batch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], extend: bool, count: int
+) -> None:
+    """Every path with the same number of selected points (one bucket): the masked projection, which prepares
+    each path once and gathers its prepared values, equals path_from_world of those points bit for bit; a
+    degenerate path with no selected point is never looked at."""
+    from goalnet_data.geometry import path_from_world_masked
+
+    paths, valid, pts, noise = batch
+    q = np.concatenate([pts + noise, pts - noise], axis=1)  # (B, 2T, 2)
+    if q.shape[1] < count:
+        return
+    rng = np.random.default_rng(int(abs(q).sum() * 1e3) % 2**32)
+    mask = np.zeros(q.shape[:2], dtype=bool)
+    for b in range(len(q)):
+        mask[b, rng.choice(q.shape[1], size=count, replace=False)] = True
+    ref = path_from_world(q[mask].reshape(len(q), count, 2), paths, valid, extend_ends=extend)
+    # a degenerate extra path (a repeated point) that no point selects
+    bad = np.concatenate([paths, np.zeros((1,) + paths.shape[1:])])
+    bad_valid = np.concatenate([valid, np.ones((1, valid.shape[1]), bool)])
+    none = np.zeros((1, q.shape[1]), bool)
+    got = path_from_world_masked(np.concatenate([q, q[:1]]), np.concatenate([mask, none]), bad, bad_valid, extend)
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(a.view(np.int64), b.reshape(-1).view(np.int64))
