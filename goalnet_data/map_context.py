@@ -35,7 +35,7 @@ from goalnet_data.config import MapContextConfig
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene.scene import Scene
-from goalnet_data.shards.tensors import list_parts
+from goalnet_data.shards.tensors import bool_array, list_parts, numeric_array, string_array
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -409,19 +409,19 @@ class MapContextBuilder:
         for t in np.unique(ts[piece_row]).tolist() if n_pieces and self.lights else []:
             sel = ts[piece_row] == t
             light[sel] = self.lane_lights(int(t))[piece_lane[sel]]
-        ids = pa.array([lanes.lane_ids[i] for i in piece_lane.tolist()], pa.string())
+        ids = string_array([lanes.lane_ids[i] for i in piece_lane.tolist()])
         lane_xy = pa.ListArray.from_arrays(
-            pa.array(pt_offsets.astype(np.int32)),
-            pa.FixedSizeListArray.from_arrays(pa.array(_quantize(pts, self.config.quantum_m).reshape(-1)), 2),
+            _array(pt_offsets.astype(np.int32)),
+            pa.FixedSizeListArray.from_arrays(_array(_quantize(pts, self.config.quantum_m).reshape(-1)), 2),
         )
-        ro = pa.array(row_offsets.astype(np.int32))
+        ro = _array(row_offsets.astype(np.int32))
         known = lanes.is_intersection & lanes.intersection_known
         return {
             "map_lane_xy": pa.ListArray.from_arrays(ro, lane_xy),
             "map_lane_ids": pa.ListArray.from_arrays(ro, ids),
-            "map_lane_type": pa.ListArray.from_arrays(ro, pa.array(lanes.lane_type[piece_lane].astype(np.int8))),
-            "map_lane_is_intersection": pa.ListArray.from_arrays(ro, pa.array(known[piece_lane])),
-            "map_lane_light": pa.ListArray.from_arrays(ro, pa.array(light)),
+            "map_lane_type": pa.ListArray.from_arrays(ro, _array(lanes.lane_type[piece_lane].astype(np.int8))),
+            "map_lane_is_intersection": pa.ListArray.from_arrays(ro, _array(known[piece_lane])),
+            "map_lane_light": pa.ListArray.from_arrays(ro, _array(light)),
         }
 
     def _control_columns(self, pose: Array) -> dict[str, pa.Array]:
@@ -436,13 +436,13 @@ class MapContextBuilder:
         d = b - a
         seg = np.stack([a + t0[:, None] * d, a + t1[:, None] * d], axis=1)[hit]  # (C', 2, 2)
         offsets = np.searchsorted(row[hit], np.arange(n_rows + 1)).astype(np.int32)
-        ro = pa.array(offsets)
+        ro = _array(offsets)
         xy = pa.FixedSizeListArray.from_arrays(
-            pa.FixedSizeListArray.from_arrays(pa.array(_quantize(seg, self.config.quantum_m).reshape(-1)), 2), 2
+            pa.FixedSizeListArray.from_arrays(_array(_quantize(seg, self.config.quantum_m).reshape(-1)), 2), 2
         )
         return {
             "map_control_xy": pa.ListArray.from_arrays(ro, xy),
-            "map_control_kind": pa.ListArray.from_arrays(ro, pa.array(self.control_kind[ctl[hit]])),
+            "map_control_kind": pa.ListArray.from_arrays(ro, _array(self.control_kind[ctl[hit]])),
         }
 
     def _polygon_columns(self, pose: Array) -> dict[str, pa.Array]:
@@ -469,13 +469,13 @@ class MapContextBuilder:
         kinds = self.polygon_kind[poly[keep]]
         counts = np.bincount(row[keep], minlength=n_rows)
         inner = pa.ListArray.from_arrays(
-            pa.array(np.concatenate([[0], np.cumsum(vert_counts)]).astype(np.int32)),
-            pa.FixedSizeListArray.from_arrays(pa.array(_quantize(verts, self.config.quantum_m).reshape(-1)), 2),
+            _array(np.concatenate([[0], np.cumsum(vert_counts)]).astype(np.int32)),
+            pa.FixedSizeListArray.from_arrays(_array(_quantize(verts, self.config.quantum_m).reshape(-1)), 2),
         )
-        ro = pa.array(np.concatenate([[0], np.cumsum(counts)]).astype(np.int32))
+        ro = _array(np.concatenate([[0], np.cumsum(counts)]).astype(np.int32))
         return {
             "map_polygon_xy": pa.ListArray.from_arrays(ro, inner),
-            "map_polygon_kind": pa.ListArray.from_arrays(ro, pa.array(kinds.astype(np.int8))),
+            "map_polygon_kind": pa.ListArray.from_arrays(ro, _array(kinds.astype(np.int8))),
         }
 
 
@@ -538,6 +538,17 @@ class MapContextBatch:
     polygon_point_offsets: IntArray
     polygon_kind: NDArray[np.int8]
     polygon_offsets: IntArray
+
+
+def _array(values: NDArray[np.generic]) -> pa.Array:
+    """A 1-D numpy array -> Arrow, equal to ``pa.array(values)``.
+
+    Built from its buffers: ``pa.array`` imports pandas on first use in every build process.
+    """
+    values = np.asarray(values)
+    if values.dtype == np.bool_:
+        return bool_array(values.astype(np.bool_, copy=False))
+    return numeric_array(values, pa.from_numpy_dtype(values.dtype))
 
 
 def _points(arr: pa.Array) -> F32:
