@@ -9,6 +9,7 @@ problem), 2 on a usage error (argparse).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
@@ -102,6 +103,13 @@ def train_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-every", type=int, default=0, help="also validate every N steps (0: each epoch)")
     p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes")
     p.add_argument("--seed", type=int, default=0, help="seed of initialisation and shuffling")
+    p.add_argument(
+        "--observation-noise",
+        type=float,
+        default=None,
+        help="training augmentation: box noise (m, per axis) on past history points, states recomputed "
+        "(default: TrainConfig's)",
+    )
     p.add_argument("--covernet-epsilon", type=float, default=2.0, help="CoverNet coverage tolerance, m")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -130,6 +138,8 @@ def _train(args: argparse.Namespace) -> int:
         val_fraction=args.val_fraction,
         num_workers=args.workers,
     )
+    if args.observation_noise is not None:
+        cfg = dataclasses.replace(cfg, observation_noise_m=args.observation_noise)
     try:
         metrics = train(
             args.shards,

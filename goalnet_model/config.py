@@ -219,6 +219,11 @@ class TrainConfig:
         shuffle_buffer: record batches mixed per shuffle group.
         anchor_samples: training futures used to fit MultiPath anchors / the CoverNet set.
         cache_mb: decoded training rows kept in memory per reader across epochs (0: read every epoch).
+        observation_noise_m: training-time augmentation (not in the paper): per-axis standard deviation, metres,
+            of Gaussian noise added to every past history point of a training row, with the row's velocity,
+            acceleration, speed and kinematic rollouts recomputed from the noisy points
+            (:func:`goalnet_model.augment.observation_noise`); mimics the box noise of annotated tracks so that a
+            model trained on exact synthetic tracks does not trust finite-difference accelerations. 0: off.
     """
 
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
@@ -237,9 +242,12 @@ class TrainConfig:
     shuffle_buffer: int = 8
     anchor_samples: int = 20000
     cache_mb: int = 2048
+    observation_noise_m: float = 0.0
 
     def __post_init__(self) -> None:
         """Check ranges."""
+        if not 0.0 <= self.observation_noise_m <= 5.0:
+            raise ValueError(f"TrainConfig: observation_noise_m must be in [0, 5] m, got {self.observation_noise_m}")
         if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0 or self.max_steps < 0 or self.val_every < 0:
             raise ValueError(f"TrainConfig: epochs, batch_size >= 1, lr > 0, max_steps, val_every >= 0: {self}")
         if not 0.0 <= self.val_fraction < 1.0 or self.num_workers < 0 or self.shuffle_buffer < 1:

@@ -86,3 +86,37 @@ def constant_speed_base(batch: Batch) -> Tensor:
     t = torch.arange(1, batch.future_xy.shape[1] + 1, dtype=batch.future_xy.dtype, device=batch.future_xy.device)
     along = batch.speed_mps[:, None] * t[None] * 0.5  # (B, T), 2 Hz
     return torch.stack([along, torch.zeros_like(along)], dim=-1)
+
+
+HISTORY_DT_S = 0.5
+"""History step (2 Hz)."""
+
+
+def history_speed(batch: Batch, estimate: str) -> Tensor:
+    """(B,) speed estimate for a constant-speed base (diagnosis and ``ModelConfig.base_speed``).
+
+    ``row``: the row's ``speed_mps`` (0.5 s backward difference, the devkit's). ``lastK`` / ``fitK`` for K in 2..H:
+    the norm of the least-squares velocity over the last K history points at 2 Hz (``last2`` is the backward
+    difference recomputed from the history; a fit over K points has the variance of annotation noise divided by
+    sum (t - mean t)^2, 4x lower for K = 3 than for K = 2). Points that are not valid are left out of the fit;
+    a row with fewer than two valid points among the last K keeps its ``speed_mps``.
+    """
+    if estimate == "row":
+        return batch.speed_mps
+    if not (estimate.startswith(("last", "fit")) and estimate[-1:].isdigit()):
+        raise ValueError(f"speed estimate must be row, lastK or fitK, got {estimate!r}")
+    k = int(estimate.removeprefix("last").removeprefix("fit"))
+    h = batch.history_xy.shape[1]
+    if not 2 <= k <= h:
+        raise ValueError(f"speed estimate {estimate!r}: K must be in 2..{h}")
+    xy = batch.history_xy[:, h - k :]  # (B, K, 2)
+    w = batch.history_valid[:, h - k :].to(xy.dtype)  # (B, K)
+    t = torch.arange(k, dtype=xy.dtype, device=xy.device)[None] * HISTORY_DT_S  # (1, K)
+    n = w.sum(1, keepdim=True)  # (B, 1)
+    t_bar = (w * t).sum(1, keepdim=True) / n.clamp(min=1.0)  # (B, 1)
+    x_bar = (w[..., None] * xy).sum(1, keepdim=True) / n[..., None].clamp(min=1.0)  # (B, 1, 2)
+    dt = (t - t_bar) * w  # (B, K)
+    denom = (dt * (t - t_bar)).sum(1)  # (B,)
+    slope = (dt[..., None] * (xy - x_bar)).sum(1) / denom.clamp(min=1e-9)[:, None]  # (B, 2)
+    speed = torch.linalg.vector_norm(slope, dim=-1)  # (B,)
+    return torch.where((n[:, 0] >= 2) & (denom > 1e-9), speed, batch.speed_mps)

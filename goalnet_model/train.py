@@ -29,6 +29,7 @@ from goalnet_data.errors import GoalnetError
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.shards.tensors import to_numpy
+from goalnet_model.augment import observation_noise
 from goalnet_model.batch import Batch
 from goalnet_model.checkpoint import CheckpointMeta, load_checkpoint, save_checkpoint
 from goalnet_model.config import ModelKind, TrainConfig
@@ -303,6 +304,7 @@ def _train(
     local_batches = 0
     stop = False
     recent: list[float] = []
+    noise_rng = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)  # augmentation draws, resumable by step
     while epoch < cfg.epochs and not stop:
         train_stream.set_epoch(epoch)
         bar = ProgressBar(steps_per_epoch, enabled=progress and rank == 0, label=f"epoch {epoch + 1}/{cfg.epochs} ")
@@ -317,6 +319,7 @@ def _train(
             optimizer.zero_grad(set_to_none=True)
             rows, loss_value = 0, 0.0
             if batch is not None:  # a rank out of data still joins the step's reduction, with 0 rows
+                batch = observation_noise(batch, cfg.observation_noise_m, noise_rng)
                 loss = loss_step(batch.to(device))
                 loss.backward()
                 rows, loss_value = len(batch), float(loss.detach())

@@ -1,0 +1,82 @@
+"""Training-time augmentation: the observation noise of annotated (real) tracks on clean synthetic rows.
+
+Not in the paper. Synthetic tracks are exact, so the finite-difference velocity and acceleration a row carries
+(``goalnet_data.kinematics``: backward differences over 0.5 s at 2 Hz) are the simulator's true state, and a
+model trained on them learns to trust the acceleration and the kinematic rollout it drives (Sec. 3.3:
+``s0 + v0 t + a0 t^2 / 2``). On annotated boxes the same estimator differences position noise twice: with
+independent noise of standard deviation sigma on each box, the acceleration's noise has sigma * sqrt(6) / 0.25 s^2
+(about 2 m/s^2 at sigma = 0.2 m), and the transfer diagnosis (``results/realism/transfer.md``) found GoalNet's
+loss to constant velocity on real nuScenes-mini concentrated on the rows with the largest estimated acceleration.
+
+:func:`observation_noise` adds that noise to a training batch consistently: every *past* history point (the
+current position stays the actor-frame origin, so the future, the goal paths and their targets are unchanged)
+moves by independent N(0, sigma^2) per axis, and every quantity the pipeline derives from those points is updated
+with the same estimator: the velocity ``v = (p_0 - p_-1) / dt`` (where the row has one), the acceleration
+``a = (v_0 - v_-1) / dt`` (where it has one), the speed, the kinematic rollout in the actor frame, and the
+rollout in each goal path's frame (re-projected with the paper's operator, ends extended, as the pipeline does).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from goalnet_data.geometry.frenet import path_from_world_rows
+from goalnet_model.batch import Batch
+
+DT_S = 0.5
+"""History and future step (2 Hz)."""
+
+
+def observation_noise(batch: Batch, sigma_m: float, generator: torch.Generator) -> Batch:
+    """A copy of ``batch`` whose past history carries N(0, sigma_m^2) position noise and derived states follow.
+
+    Args:
+        batch: a CPU training batch (actor frame).
+        sigma_m: per-axis standard deviation of the position noise, metres (0 returns ``batch`` itself).
+        generator: the random source (seeded by the caller, so a run is deterministic).
+
+    Returns:
+        The augmented batch (new tensors for the changed fields; the others are shared).
+    """
+    if sigma_m <= 0:
+        return batch
+    b, h = batch.history_valid.shape
+    valid = batch.history_valid
+    eps = torch.randn((b, h, 2), generator=generator, dtype=batch.history_xy.dtype) * sigma_m
+    eps[:, -1] = 0.0  # the current position is the frame's origin
+    eps = torch.where(valid[..., None], eps, torch.zeros_like(eps))
+    history = batch.history_xy + eps
+    state = batch.state.clone()
+    vel_ok = state[:, 8] > 0.5
+    acc_ok = state[:, 9] > 0.5
+    e1, e2 = eps[:, -2], eps[:, -3]  # the points the backward differences use
+    dv = torch.where(vel_ok[:, None], -e1 / DT_S, torch.zeros_like(e1))  # v' = v - e1 / dt
+    da = torch.where(acc_ok[:, None], (e2 - 2.0 * e1) / DT_S**2, torch.zeros_like(e1))  # a' = a + (e2 - 2 e1) / dt^2
+    state[:, 0:2] += dv
+    state[:, 2:4] += da
+    speed = torch.linalg.vector_norm(state[:, 0:2], dim=-1)
+    state[:, 4] = speed
+    t = torch.arange(1, batch.rollout_xy.shape[1] + 1, dtype=dv.dtype)[None, :, None] * DT_S  # (1, T, 1)
+    rollout = batch.rollout_xy + dv[:, None] * t + 0.5 * da[:, None] * t**2  # (B, T, 2)
+    goal_rollouts = batch.goal_rollouts_ac.clone()
+    mask = batch.goal_mask.numpy()
+    rows, goals = np.nonzero(mask)
+    if len(rows):
+        paths = batch.goal_paths_xy.numpy()[rows, goals].astype(np.float64)  # (P, L, 2)
+        ok = batch.goal_paths_valid.numpy()[rows, goals]
+        pc = path_from_world_rows(
+            rollout.numpy()[rows].astype(np.float64), np.arange(len(rows)), paths, ok, extend_ends=True
+        )
+        ac = torch.from_numpy(np.stack([pc.along_m, pc.cross_m], axis=-1).astype(np.float32))
+        goal_rollouts[torch.from_numpy(rows), torch.from_numpy(goals)] = ac
+    return dataclasses.replace(
+        batch,
+        history_xy=history,
+        state=state,
+        speed_mps=speed,
+        rollout_xy=rollout,
+        goal_rollouts_ac=goal_rollouts,
+    )
