@@ -49,16 +49,49 @@ def observation_noise(batch: Batch, sigma_m: float, generator: torch.Generator) 
     eps[:, -1] = 0.0  # the current position is the frame's origin
     eps = torch.where(valid[..., None], eps, torch.zeros_like(eps))
     history = batch.history_xy + eps
-    state = batch.state.clone()
-    vel_ok = state[:, 8] > 0.5
-    acc_ok = state[:, 9] > 0.5
+    vel_ok = batch.state[:, 8] > 0.5
+    acc_ok = batch.state[:, 9] > 0.5
     e1, e2 = eps[:, -2], eps[:, -3]  # the points the backward differences use
     dv = torch.where(vel_ok[:, None], -e1 / DT_S, torch.zeros_like(e1))  # v' = v - e1 / dt
     da = torch.where(acc_ok[:, None], (e2 - 2.0 * e1) / DT_S**2, torch.zeros_like(e1))  # a' = a + (e2 - 2 e1) / dt^2
+    return with_state_change(batch, history, dv, da)
+
+
+def acceleration_noise(batch: Batch, sigma_mps2: float, generator: torch.Generator) -> Batch:
+    """A copy of ``batch`` whose acceleration (where the row has one) carries N(0, sigma_mps2^2) per axis.
+
+    The kinematic rollouts (actor frame and every goal path's frame) follow; positions, velocity and speed do
+    not change. This is the part of an annotated track's state estimate that does not predict its future: on
+    real nuScenes-mini the finite-difference acceleration's slope against the mean acceleration realised over
+    the next 2 s is -0.05 (synthetic grid: 0.74; ``results/realism/transfer.md``), so a model should learn to
+    shrink it, which additive noise on the training input teaches (the least-squares slope it can learn is
+    var(a) / (var(a) + sigma^2)).
+    """
+    if sigma_mps2 <= 0:
+        return batch
+    acc_ok = batch.state[:, 9] > 0.5
+    noise = torch.randn((len(batch), 2), generator=generator, dtype=batch.state.dtype) * sigma_mps2
+    da = torch.where(acc_ok[:, None], noise, torch.zeros_like(noise))
+    return with_state_change(batch, batch.history_xy, torch.zeros_like(da), da)
+
+
+def without_acceleration(batch: Batch) -> Batch:
+    """A copy of ``batch`` with the acceleration set to 0 and the rollouts recomputed (a diagnosis ablation)."""
+    da = -batch.state[:, 2:4]
+    return with_state_change(batch, batch.history_xy, torch.zeros_like(da), da)
+
+
+def with_state_change(batch: Batch, history: torch.Tensor, dv: torch.Tensor, da: torch.Tensor) -> Batch:
+    """``batch`` with a new history and velocity / acceleration changes (B, 2) in the actor frame.
+
+    The speed, the actor-frame kinematic rollout and the rollout in each goal path's frame follow.
+    """
+    state = batch.state.clone()
     state[:, 0:2] += dv
     state[:, 2:4] += da
-    speed = torch.linalg.vector_norm(state[:, 0:2], dim=-1)
-    state[:, 4] = speed
+    changed = (dv != 0).any(-1)  # rows whose velocity moved keep |v| as their speed; the others their stored one
+    speed = torch.where(changed, torch.linalg.vector_norm(state[:, 0:2], dim=-1), batch.speed_mps)
+    state[:, 4] = torch.where(changed, speed, batch.state[:, 4])
     t = torch.arange(1, batch.rollout_xy.shape[1] + 1, dtype=dv.dtype)[None, :, None] * DT_S  # (1, T, 1)
     rollout = batch.rollout_xy + dv[:, None] * t + 0.5 * da[:, None] * t**2  # (B, T, 2)
     goal_rollouts = batch.goal_rollouts_ac.clone()

@@ -110,6 +110,13 @@ def train_parser() -> argparse.ArgumentParser:
         help="training augmentation: box noise (m, per axis) on past history points, states recomputed "
         "(default: TrainConfig's)",
     )
+    p.add_argument(
+        "--acceleration-noise",
+        type=float,
+        default=None,
+        help="training augmentation: noise (m/s^2, per axis) on the row acceleration, rollouts recomputed "
+        "(default: TrainConfig's)",
+    )
     p.add_argument("--covernet-epsilon", type=float, default=2.0, help="CoverNet coverage tolerance, m")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -140,6 +147,8 @@ def _train(args: argparse.Namespace) -> int:
     )
     if args.observation_noise is not None:
         cfg = dataclasses.replace(cfg, observation_noise_m=args.observation_noise)
+    if args.acceleration_noise is not None:
+        cfg = dataclasses.replace(cfg, acceleration_noise_mps2=args.acceleration_noise)
     try:
         metrics = train(
             args.shards,

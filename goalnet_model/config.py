@@ -224,6 +224,11 @@ class TrainConfig:
             acceleration, speed and kinematic rollouts recomputed from the noisy points
             (:func:`goalnet_model.augment.observation_noise`); mimics the box noise of annotated tracks so that a
             model trained on exact synthetic tracks does not trust finite-difference accelerations. 0: off.
+        acceleration_noise_mps2: training-time augmentation (not in the paper): per-axis standard deviation,
+            m/s^2, of Gaussian noise added to a training row's acceleration, with its kinematic rollouts
+            recomputed (:func:`goalnet_model.augment.acceleration_noise`; positions and velocity unchanged).
+            On real nuScenes-mini the row acceleration does not predict the future while on synthetic worlds it
+            does; the default is chosen in ``results/realism/transfer.md``. 0: off.
     """
 
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
@@ -243,11 +248,16 @@ class TrainConfig:
     anchor_samples: int = 20000
     cache_mb: int = 2048
     observation_noise_m: float = 0.0
+    acceleration_noise_mps2: float = 0.0
 
     def __post_init__(self) -> None:
         """Check ranges."""
         if not 0.0 <= self.observation_noise_m <= 5.0:
             raise ValueError(f"TrainConfig: observation_noise_m must be in [0, 5] m, got {self.observation_noise_m}")
+        if not 0.0 <= self.acceleration_noise_mps2 <= 50.0:
+            raise ValueError(
+                f"TrainConfig: acceleration_noise_mps2 must be in [0, 50] m/s^2, got {self.acceleration_noise_mps2}"
+            )
         if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0 or self.max_steps < 0 or self.val_every < 0:
             raise ValueError(f"TrainConfig: epochs, batch_size >= 1, lr > 0, max_steps, val_every >= 0: {self}")
         if not 0.0 <= self.val_fraction < 1.0 or self.num_workers < 0 or self.shuffle_buffer < 1:

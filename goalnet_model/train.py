@@ -29,7 +29,7 @@ from goalnet_data.errors import GoalnetError
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.shards.tensors import to_numpy
-from goalnet_model.augment import observation_noise
+from goalnet_model.augment import acceleration_noise, observation_noise
 from goalnet_model.batch import Batch
 from goalnet_model.checkpoint import CheckpointMeta, load_checkpoint, save_checkpoint
 from goalnet_model.config import ModelKind, TrainConfig
@@ -320,6 +320,7 @@ def _train(
             rows, loss_value = 0, 0.0
             if batch is not None:  # a rank out of data still joins the step's reduction, with 0 rows
                 batch = observation_noise(batch, cfg.observation_noise_m, noise_rng)
+                batch = acceleration_noise(batch, cfg.acceleration_noise_mps2, noise_rng)
                 loss = loss_step(batch.to(device))
                 loss.backward()
                 rows, loss_value = len(batch), float(loss.detach())

@@ -24,6 +24,7 @@ import torch
 
 from goalnet_data.shards import schema as S
 from goalnet_data.turning import is_turning
+from goalnet_model.augment import without_acceleration
 from goalnet_model.batch import Batch
 from goalnet_model.checkpoint import load_checkpoint
 from goalnet_model.loader import Selection, ShardStream
@@ -103,6 +104,8 @@ def collect(shards: str, runs: dict[str, Any]) -> dict[str, np.ndarray[Any, Any]
             for name, (model, _bev) in runs.items():
                 bb = next(iters[name])
                 assert bb.sample_id == b.sample_id and bb.actor_id == b.actor_id
+                if name.endswith("-noacc"):  # test-time ablation: the row's acceleration removed
+                    bb = without_acceleration(bb)
                 pred = model.predict(bb)
                 order = rank_modes(pred.probabilities.double().numpy(), pred.mode_valid.numpy())[:, 0]
                 traj = pred.trajectories.double().numpy()[np.arange(len(order)), order]
@@ -144,7 +147,7 @@ def main() -> int:
     torch.set_num_threads(1)
     runs: dict[str, Any] = {}
     for spec in args.run:
-        name, path = spec.split("=", 1)
+        name, path = spec.split("=", 1)  # NAME-noacc: the same run evaluated with the acceleration set to 0
         meta, state = load_checkpoint(Path(path))
         model = build_model(meta.config.model)
         model.load_state_dict(state["model"])

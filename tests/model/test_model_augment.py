@@ -122,3 +122,52 @@ def test_noisy_training_runs_and_is_deterministic(toy_shards: Path, tmp_path: Pa
     _, state = load_checkpoint(tmp_path / "c")
     assert any(not torch.equal(weights[0][k], state["model"][k]) for k in weights[0]), "the noise changes training"
     assert np.isfinite([float(v.float().abs().sum()) for v in state["model"].values()]).all()
+
+
+def test_without_acceleration_leaves_constant_velocity_rollouts(batch: Batch) -> None:
+    from goalnet_model.augment import without_acceleration
+
+    out = without_acceleration(batch)
+    assert torch.all(out.state[:, 2:4] == 0)
+    t = torch.arange(1, 13, dtype=torch.float32)[None, :, None] * DT_S
+    torch.testing.assert_close(out.rollout_xy, batch.state[:, None, 0:2] * t, atol=2e-3, rtol=1e-4)
+    moving = batch.goal_mask & (batch.state[:, 2:4].abs().sum(-1) > 0.5)[:, None]
+    assert moving.sum() > 10
+    assert not torch.allclose(out.goal_rollouts_ac[moving], batch.goal_rollouts_ac[moving])
+
+
+def test_acceleration_noise_changes_acceleration_and_rollouts_only(batch: Batch) -> None:
+    from goalnet_model.augment import acceleration_noise
+
+    assert acceleration_noise(batch, 0.0, torch.Generator()) is batch
+    out = acceleration_noise(batch, 2.0, torch.Generator().manual_seed(7))
+    again = acceleration_noise(batch, 2.0, torch.Generator().manual_seed(7))
+    assert torch.equal(out.state, again.state) and torch.equal(out.goal_rollouts_ac, again.goal_rollouts_ac)
+    acc_ok = batch.state[:, 9] > 0.5
+    da = out.state[:, 2:4] - batch.state[:, 2:4]
+    assert torch.all(da[~acc_ok] == 0)
+    assert abs(float(da[acc_ok].std()) - 2.0) < 0.4
+    untouched = torch.cat([out.state[:, :2] - batch.state[:, :2], out.state[:, 4:] - batch.state[:, 4:]], dim=1)
+    assert torch.all(untouched == 0), "velocity, speed, yaw rate, size and flags stay"
+    assert out.history_xy is batch.history_xy and out.speed_mps.equal(batch.speed_mps)
+    t = torch.arange(1, 13, dtype=torch.float32)[None, :, None] * DT_S
+    torch.testing.assert_close(out.rollout_xy, batch.rollout_xy + 0.5 * da[:, None] * t**2, atol=1e-4, rtol=1e-5)
+    mask = batch.goal_mask & acc_ok[:, None]
+    along_change = (out.goal_rollouts_ac - batch.goal_rollouts_ac)[..., -1, 0][mask]
+    # along a goal path the end of the rollout moves by about the along-heading part of 0.5 da t^2 (18 da_x m)
+    expected = (18.0 * da[:, 0])[:, None].expand_as(batch.goal_mask)[mask]
+    assert float(torch.corrcoef(torch.stack([along_change, expected]))[0, 1]) > 0.6  # paths that turn bend the rest
+
+
+def test_training_uses_acceleration_noise(toy_shards: Path, tmp_path: Path) -> None:
+    from goalnet_model.checkpoint import load_checkpoint
+    from goalnet_model.train import train
+
+    runs = {}
+    for name, sigma in (("plain", 0.0), ("noisy", 2.0)):
+        cfg = TrainConfig(epochs=1, max_steps=2, batch_size=32, acceleration_noise_mps2=sigma, cache_mb=0)
+        train(str(toy_shards), tmp_path / name, cfg, device_name="cpu", progress=False)
+        meta, state = load_checkpoint(tmp_path / name)
+        assert meta.config.acceleration_noise_mps2 == sigma
+        runs[name] = state["model"]
+    assert any(not torch.equal(runs["plain"][k], runs["noisy"][k]) for k in runs["plain"])
