@@ -1,43 +1,49 @@
 #!/usr/bin/env bash
-# Issue #15 item 3, the transfer check: GoalNet-1T, MTP and constant velocity trained only on a calibrated
-# synthetic grid world, evaluated on the real nuScenes-mini evaluation rows (App. B.1).
-# Usage: bash scripts/realism_transfer.sh [WORK_DIR] [REAL_NUSCENES_MINI] [SCENES] [EPOCHS]
+# Issue #15 item 3, the transfer check: GoalNet-1T and MTP trained only on a calibrated synthetic grid world,
+# evaluated with constant velocity on the real nuScenes-mini evaluation rows (App. B.1); writes the table of
+# scripts/transfer_table.py (seed spread, paired bootstrap intervals against constant velocity) to
+# WORK/transfer-table.md.
+# Usage: bash scripts/realism_transfer.sh [WORK_DIR] [REAL_NUSCENES_MINI] [SCENES] [EPOCHS] [SEEDS] [ACC_NOISE]
+#   SEEDS: training seeds, space separated (default "0 1"); ACC_NOISE: --acceleration-noise in m/s^2 (default 2,
+#   the along-track spread of the synthetic training accelerations; 0 trains without the augmentation).
+# Training uses the experiment's settings (pipelines/experiment_cities.toml: batch 32, lr 3e-3, 15 epochs),
+# one torch thread per job, GoalNet and MTP of a seed trained side by side (2 jobs).
+# GENERATOR_REPO: where `goalnet-data synth` runs (default: this checkout; e.g. another worktree's generator).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-/tmp/goalnet-realism-transfer}
 REAL=${2:-../shared/realdata/nuscenes-mini}
 SCENES=${3:-24}
-EPOCHS=${4:-8}
+EPOCHS=${4:-15}
+SEEDS=${5:-"0 1"}
+ACC_NOISE=${6:-2}
+GENERATOR_REPO=${GENERATOR_REPO:-$PWD}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 mkdir -p "$WORK"
 data() { python -m goalnet_data.cli "$@"; }
 train() { python -c 'import sys; from goalnet_model.cli import train_main; sys.exit(train_main())' "$@"; }
-evaluate() { python -c 'import sys; from goalnet_model.cli import eval_main; sys.exit(eval_main())' "$@"; }
-[ -f "$WORK/raw-grid/synth_stats.json" ] || data synth --format nuscenes --city grid --seed 0 --scenes "$SCENES" \
-  --out "$WORK/raw-grid" --overwrite
-data build --source nuscenes --dataroot "$WORK/raw-grid" --version v1.0-trainval --out "$WORK/grid" --workers 1 \
-  --no-progress
-data build --source nuscenes --dataroot "$REAL" --version v1.0-mini --out "$WORK/real-mini" --workers 1 --no-progress
-for model in cv goalnet mtp; do
-  epochs=$EPOCHS
-  [ "$model" = cv ] && epochs=1
+if [ ! -f "$WORK/raw-grid/synth_stats.json" ]; then
+  (cd "$GENERATOR_REPO" && PYTHONPATH="$PWD" python -m goalnet_data.cli synth --format nuscenes --city grid --seed 0 \
+    --scenes "$SCENES" --out "$WORK/raw-grid" --overwrite)
+  git -C "$GENERATOR_REPO" rev-parse HEAD > "$WORK/raw-grid/generator-commit.txt"
+fi
+[ -f "$WORK/grid/manifest.json" ] || data build --source nuscenes --dataroot "$WORK/raw-grid" --version v1.0-trainval \
+  --out "$WORK/grid" --workers 1 --no-progress
+[ -f "$WORK/real-mini/manifest.json" ] || data build --source nuscenes --dataroot "$REAL" --version v1.0-mini \
+  --out "$WORK/real-mini" --workers 1 --no-progress
+runs=()
+for seed in $SEEDS; do
   start=$SECONDS
-  train --quiet --threads 2 --shards "$WORK/grid" --out "$WORK/run-$model" --model "$model" --epochs "$epochs" \
-    --overwrite
-  echo "$model: trained in $((SECONDS - start)) s"
-  for split in grid real-mini; do
-    evaluate --quiet --threads 2 --checkpoint "$WORK/run-$model" --shards "$WORK/$split" \
-      --out "$WORK/metrics-$model-$split.json" > "$WORK/eval-$model-$split.txt"
+  pids=()
+  for model in goalnet mtp; do
+    train --quiet --threads 1 --shards "$WORK/grid" --out "$WORK/run-$model-s$seed" --model "$model" \
+      --epochs "$EPOCHS" --batch-size 32 --lr 3e-3 --seed "$seed" --acceleration-noise "$ACC_NOISE" --overwrite \
+      > "$WORK/train-$model-s$seed.txt" &
+    pids+=($!)
   done
+  for pid in "${pids[@]}"; do wait "$pid"; done  # a failed training stops the script (set -e)
+  echo "seed $seed: GoalNet-1T and MTP trained in $((SECONDS - start)) s"
+  runs+=(--run "GoalNet-1T=$WORK/run-goalnet-s$seed" --run "MTP=$WORK/run-mtp-s$seed")
 done
-python - "$WORK" <<'PY'
-import json, sys
-work = sys.argv[1]
-print("| model | synthetic held-in min_1 ADE | real nuScenes-mini min_1 ADE | real min_1 FDE | real eval rows |")
-print("|---|---:|---:|---:|---:|")
-for m in ("cv", "goalnet", "mtp"):
-    syn = json.load(open(f"{work}/metrics-{m}-grid.json"))["metrics"]["all"]
-    real = json.load(open(f"{work}/metrics-{m}-real-mini.json"))
-    r = real["metrics"]["all"]
-    print(f"| {real['model']} | {syn['min1_ade']:.2f} | {r['min1_ade']:.2f} | {r['min1_fde']:.2f} | {r['count']} |")
-PY
+python scripts/transfer_table.py --real "$WORK/real-mini" --synthetic "$WORK/grid" "${runs[@]}" \
+  | tee "$WORK/transfer-table.md"
