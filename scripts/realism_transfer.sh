@@ -20,6 +20,7 @@ ACC_NOISE=${6:-2}
 GENERATOR_REPO=${GENERATOR_REPO:-$PWD}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 mkdir -p "$WORK"
+WORK=$(cd "$WORK" && pwd)  # absolute: the generator may run in another checkout
 data() { python -m goalnet_data.cli "$@"; }
 train() { python -c 'import sys; from goalnet_model.cli import train_main; sys.exit(train_main())' "$@"; }
 if [ ! -f "$WORK/raw-grid/synth_stats.json" ]; then
