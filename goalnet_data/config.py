@@ -67,14 +67,27 @@ class KinematicsConfig:
     Attributes:
         window_s: velocity is the backward difference of positions ``window_s`` apart and acceleration the
             backward difference of two such velocities (2 Hz keyframes: the previous annotation, as the devkit).
+        acceleration_fit_s: None (default) keeps that second backward difference. A span in seconds instead
+            makes the acceleration twice the quadratic coefficient of a least-squares fit of the positions
+            observed in the last ``acceleration_fit_s`` (a tracker-like smoothed estimate; Sec. 3 takes the
+            states from a tracker): it needs at least 4 valid points (3 would give the second difference
+            again) reaching back to within ``window_s / 2`` of the span's start, else the acceleration is
+            invalid. Must be >= 3 * ``window_s`` - the span of 4 points. Velocity and yaw rate are unchanged.
     """
 
     window_s: float = 0.5
+    acceleration_fit_s: float | None = None
 
     def __post_init__(self) -> None:
         """Check ranges."""
         if not self.window_s > 0:
             raise ValueError(f"KinematicsConfig.window_s must be > 0, got {self.window_s}")
+        fit = self.acceleration_fit_s
+        numeric = isinstance(fit, int | float) and not isinstance(fit, bool)
+        if fit is not None and not (numeric and fit >= 3 * self.window_s - 1e-9):
+            raise ValueError(
+                f"KinematicsConfig.acceleration_fit_s must be None or >= 3 * window_s = {3 * self.window_s}, got {fit}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

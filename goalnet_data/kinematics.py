@@ -9,6 +9,12 @@ frame nearest to t - w (within w / 2):
 
 At nuScenes' 2 Hz with w = 0.5 s this is the previous annotation, as the devkit's PredictHelper does. A state
 whose frames are missing is zero with its ``*_valid`` flag False.
+
+With ``KinematicsConfig.acceleration_fit_s`` = F set, the acceleration is instead ``2 c`` of the least-squares
+fit ``p(t') ~ a + b (t' - t) + c (t' - t)^2`` through the agent's valid frames with t - F - w / 2 <= t' <= t
+(per axis), valid when the frame's velocity is, at least 4 points enter and the earliest is at most
+t - F + w / 2: a tracker-like smoothed estimate (on a constant-acceleration track it is exact, and it averages
+the box noise that the second difference amplifies).
 """
 
 from __future__ import annotations
@@ -73,6 +79,33 @@ def _previous_frame(timestamps_us: NDArray[np.int64], frame: int, window_us: flo
     return best
 
 
+def _fitted_acceleration(
+    tracks: AgentTracks, frame: int, fit_s: float, window_us: float
+) -> tuple[Array, NDArray[np.bool_]]:
+    """(A, 2) twice the quadratic coefficient of per-agent least-squares position fits, and (A,) validity."""
+    ts = tracks.timestamps_us
+    t_now = float(ts[frame])
+    start = int(np.searchsorted(ts[: frame + 1], t_now - fit_s * 1e6 - window_us / 2.0))
+    tau = (ts[start : frame + 1].astype(np.float64) - t_now) * 1e-6  # (K,) <= 0
+    w = tracks.valid[:, start : frame + 1].astype(np.float64)  # (A, K)
+    xy_all = tracks.xy()
+    rel = xy_all[:, start : frame + 1] - xy_all[:, frame : frame + 1]  # about the current point: conditioning
+    xy = np.where(w[:, :, None] > 0, rel, 0.0)  # (A, K, 2)
+    n = tracks.num_agents
+    earliest = np.where(w > 0, tau[None, :], np.inf).min(axis=1) if tau.size else np.full(n, np.inf)
+    ok = (w.sum(axis=1) >= 4) & (earliest <= -fit_s + window_us * 0.5e-6) & tracks.valid[:, frame]
+    acc = np.zeros((n, 2))
+    if not ok.any():
+        return acc, ok
+    powers = tau[None, :, None] ** np.arange(3)[None, None, :]  # (1, K, 3): 1, tau, tau^2
+    design = powers * w[:, :, None]  # rows of invalid frames are zero
+    normal = np.einsum("akp,akq->apq", design[ok], powers[0][None].repeat(int(ok.sum()), axis=0))
+    rhs = np.einsum("akp,akd->apd", design[ok], xy[ok])  # (A', 3, 2)
+    coef = np.linalg.solve(normal, rhs)  # (A', 3, 2)
+    acc[ok] = 2.0 * coef[:, 2, :]
+    return acc, ok
+
+
 def estimate_states(tracks: AgentTracks, frame: int, config: KinematicsConfig | None = None) -> AgentStates:
     """Estimate every agent's state at ``frame``.
 
@@ -109,6 +142,10 @@ def estimate_states(tracks: AgentTracks, frame: int, config: KinematicsConfig | 
             acc_ok = vel_ok & tracks.valid[:, f2]
             v_prev = (xy[:, f1] - xy[:, f2]) / dt2
             acc = np.where(acc_ok[:, None], (vel - v_prev) / dt1, 0.0)
+    if cfg.acceleration_fit_s is not None:
+        acc, acc_ok = _fitted_acceleration(tracks, frame, cfg.acceleration_fit_s, window_us)
+        acc_ok &= vel_ok
+        acc = np.where(acc_ok[:, None], acc, 0.0)
     return AgentStates(
         xy=xy[:, frame].copy(),
         yaw=tracks.yaw[:, frame].copy(),
