@@ -9,6 +9,9 @@
 # Training uses the experiment's settings (pipelines/experiment_cities.toml: batch 32, lr 3e-3, 15 epochs),
 # one torch thread per job, GoalNet and MTP of a seed trained side by side (2 jobs).
 # GENERATOR_REPO: where `goalnet-data synth` runs (default: this checkout; e.g. another worktree's generator).
+# PIPELINE: pipeline name or TOML file passed as --pipeline to both builds (default: goalnet-paper), e.g. one with
+#   [kinematics] acceleration_fit_s; BATCH_SIZE / LR override the training batch (32) and learning rate (3e-3):
+#   the cheap setting of results/realism/transfer.md is EPOCHS=8, BATCH_SIZE=64, LR=2e-3.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-/tmp/goalnet-realism-transfer}
@@ -18,6 +21,9 @@ EPOCHS=${4:-15}
 SEEDS=${5:-"0 1"}
 ACC_NOISE=${6:-2}
 GENERATOR_REPO=${GENERATOR_REPO:-$PWD}
+PIPELINE=${PIPELINE:-goalnet-paper}
+BATCH_SIZE=${BATCH_SIZE:-32}
+LR=${LR:-3e-3}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 mkdir -p "$WORK"
 WORK=$(cd "$WORK" && pwd)  # absolute: the generator may run in another checkout
@@ -29,16 +35,16 @@ if [ ! -f "$WORK/raw-grid/synth_stats.json" ]; then
   git -C "$GENERATOR_REPO" rev-parse HEAD > "$WORK/raw-grid/generator-commit.txt"
 fi
 [ -f "$WORK/grid/manifest.json" ] || data build --source nuscenes --dataroot "$WORK/raw-grid" --version v1.0-trainval \
-  --out "$WORK/grid" --workers 1 --no-progress
+  --out "$WORK/grid" --workers 1 --no-progress --pipeline "$PIPELINE"
 [ -f "$WORK/real-mini/manifest.json" ] || data build --source nuscenes --dataroot "$REAL" --version v1.0-mini \
-  --out "$WORK/real-mini" --workers 1 --no-progress
+  --out "$WORK/real-mini" --workers 1 --no-progress --pipeline "$PIPELINE"
 runs=()
 for seed in $SEEDS; do
   start=$SECONDS
   pids=()
   for model in goalnet mtp; do
     train --quiet --threads 1 --shards "$WORK/grid" --out "$WORK/run-$model-s$seed" --model "$model" \
-      --epochs "$EPOCHS" --batch-size 32 --lr 3e-3 --seed "$seed" --acceleration-noise "$ACC_NOISE" --overwrite \
+      --epochs "$EPOCHS" --batch-size "$BATCH_SIZE" --lr "$LR" --seed "$seed" --acceleration-noise "$ACC_NOISE" --overwrite \
       > "$WORK/train-$model-s$seed.txt" &
     pids+=($!)
   done
