@@ -95,3 +95,13 @@ def test_pipeline_toml_round_trip(tmp_path: Path) -> None:
     path.write_text("[kinematics]\nacceleration_fit_s = 1.0\n")
     with pytest.raises(PipelineConfigError, match=r"\[kinematics\].*acceleration_fit_s"):
         load_pipeline(path)
+
+
+def test_irregular_timestamps_and_denser_sampling_are_exact() -> None:
+    rng = np.random.default_rng(2)
+    ts = np.cumsum(rng.uniform(0.08, 0.12, size=60))  # ~10 Hz with jitter
+    x = (4.0 * ts - 0.5 * 2.5 * ts**2)[None]
+    y = (0.5 * 0.3 * ts**2)[None]
+    st = estimate_states(make_tracks(x, y, ts), 50, FIT)
+    assert st.acceleration_valid[0]
+    np.testing.assert_allclose(st.acceleration[0], [-2.5, 0.3], atol=1e-7)
