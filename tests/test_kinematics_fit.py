@@ -99,9 +99,11 @@ def test_pipeline_toml_round_trip(tmp_path: Path) -> None:
 
 def test_irregular_timestamps_and_denser_sampling_are_exact() -> None:
     rng = np.random.default_rng(2)
-    ts = np.cumsum(rng.uniform(0.08, 0.12, size=60))  # ~10 Hz with jitter
+    ts_us = np.cumsum(rng.integers(80_000, 120_000, size=60))  # ~10 Hz with jitter
+    ts = ts_us * 1e-6
     x = (4.0 * ts - 0.5 * 2.5 * ts**2)[None]
     y = (0.5 * 0.3 * ts**2)[None]
-    st = estimate_states(make_tracks(x, y, ts), 50, FIT)
+    tracks = dataclasses.replace(make_tracks(x, y, ts), timestamps_us=ts_us.astype(np.int64))
+    st = estimate_states(tracks, 50, FIT)
     assert st.acceleration_valid[0]
     np.testing.assert_allclose(st.acceleration[0], [-2.5, 0.3], atol=1e-7)
