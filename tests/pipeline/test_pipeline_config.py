@@ -45,3 +45,16 @@ def test_bad_pipeline_files_name_file_and_key(tmp_path: Path, text: str, message
 def test_missing_pipeline() -> None:
     with pytest.raises(PipelineConfigError, match="not found"):
         load_pipeline("no-such-pipeline")
+
+
+def test_tracked_pipeline_is_the_paper_pipeline_with_a_fitted_acceleration() -> None:
+    import dataclasses
+    import tomllib
+
+    tracked, paper = load_pipeline("goalnet-tracked"), load_pipeline("goalnet-paper")
+    assert tracked.features.kinematics.acceleration_fit_s == 2.0
+    assert dataclasses.replace(tracked.features, kinematics=paper.features.kinematics) == paper.features
+    assert tracked.build == paper.build
+    root = Path(__file__).resolve().parents[2]
+    experiment = tomllib.loads((root / "pipelines" / "experiment_cities.toml").read_text())
+    assert experiment["data"]["pipeline"] == "goalnet-tracked"  # the paper experiment builds with it
