@@ -235,40 +235,13 @@ def clip_segments(a: Array, b: Array, box: Box) -> tuple[Array, Array, NDArray[n
     return t0, t1, (t0 <= t1) & ~outside_parallel
 
 
-def _clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
-    """Sutherland-Hodgman clip of one (M, 2) polygon to the box; may return fewer than 3 vertices.
-
-    Vectorized per window edge: vertex i emits itself when inside, then the crossing of edge (i, i+1) when that
-    edge crosses the clip line (the same arithmetic and order as the one-vertex-at-a-time loop).
-    """
-    x0, x1, y0, y1 = box
-    out = poly
-    for axis, limit, keep_below in ((0, x1, True), (0, x0, False), (1, y1, True), (1, y0, False)):
-        if len(out) == 0:
-            break
-        v = out[:, axis] - limit
-        inside = v <= 0 if keep_below else v >= 0
-        if inside.all():
-            continue
-        nxt = np.concatenate([out[1:], out[:1]])
-        v_n = np.concatenate([v[1:], v[:1]])
-        cross = inside != np.concatenate([inside[1:], inside[:1]])
-        with np.errstate(divide="ignore", invalid="ignore"):  # t is only used where the edge crosses
-            t = v / (v - v_n)
-            hit = out + t[:, None] * (nxt - out)
-        both = np.empty((len(out), 2, 2))
-        both[:, 0] = out
-        both[:, 1] = hit
-        keep = np.stack([inside, cross], axis=1)
-        out = both[keep]
-    return out
-
-
 def clip_polygons(verts: Array, offsets: IntArray, box: tuple[float, float, float, float]) -> tuple[Array, IntArray]:
-    """:func:`_clip_polygon` of many polygons at once: (V, 2) vertices, (P + 1,) offsets -> the same for the clips.
+    """Sutherland-Hodgman clip of many polygons to the box (``box`` = x0, x1, y0, y1) at once.
 
-    Polygon p is ``verts[offsets[p]:offsets[p + 1]]``; each result is what :func:`_clip_polygon` returns for it
-    (the same arithmetic, element by element; empty when nothing is left).
+    (V, 2) vertices and (P + 1,) offsets in, the same for the clips out: polygon p is
+    ``verts[offsets[p]:offsets[p + 1]]``, and its clip (which may have fewer than 3 vertices; empty when nothing is
+    left) is what the one-vertex-at-a-time loop gives: per window edge, vertex i emits itself when inside, then the
+    crossing of edge (i, i+1) when that edge crosses the clip line (the tests keep that loop as the oracle).
     """
     x0, x1, y0, y1 = box
     out, off = verts, np.asarray(offsets, dtype=np.int64)
@@ -297,8 +270,10 @@ def clip_polygons(verts: Array, offsets: IntArray, box: tuple[float, float, floa
     return out, off
 
 
-clip_polygon = _clip_polygon
-"""Public name of the Sutherland-Hodgman clip (``box`` = x0, x1, y0, y1), used to tile large source polygons."""
+def clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
+    """:func:`clip_polygons` of one (M, 2) polygon (used to tile large source polygons)."""
+    verts, _ = clip_polygons(np.asarray(poly, dtype=np.float64), np.array([0, len(poly)], dtype=np.int64), box)
+    return verts
 
 
 def _quantize(xy: Array, quantum_m: float) -> F32:

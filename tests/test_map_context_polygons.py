@@ -5,8 +5,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from map_context_reference import clip_polygon_reference
 
-from goalnet_data.map_context import MapContextBuilder, _clip_polygon, _to_actor, clip_polygons, quantize
+from goalnet_data.map_context import MapContextBuilder, _to_actor, clip_polygons, quantize
 from goalnet_data.testing import toy_scene
 
 
@@ -19,7 +20,7 @@ def test_batched_clip_equals_clipping_each_polygon() -> None:
     verts, off = clip_polygons(np.concatenate(polys), offsets, box)
     assert len(off) == len(polys) + 1 and off[8] == off[7]
     for k, p in enumerate(polys):
-        assert np.array_equal(verts[off[k] : off[k + 1]], _clip_polygon(p, box))
+        assert np.array_equal(verts[off[k] : off[k + 1]], clip_polygon_reference(p, box))
 
 
 def test_polygon_columns_equal_a_per_row_loop() -> None:
@@ -39,7 +40,7 @@ def test_polygon_columns_equal_a_per_row_loop() -> None:
         want = []
         for kind, group in ((0, cws), (1, areas)):
             for p in group:
-                c = _clip_polygon(_to_actor(p, np.broadcast_to(poses[r], (len(p), 3))), builder.box)
+                c = clip_polygon_reference(_to_actor(p, np.broadcast_to(poses[r], (len(p), 3))), builder.box)
                 if len(c) >= 3:
                     want.append((kind, quantize(c, builder.config)))
         # (crosswalks first, then drivable areas, scene order within each: the builder's polygon order)

@@ -13,7 +13,7 @@ import pytest
 from goalnet_data.errors import InputLimitError, SourceFormatError
 from goalnet_data.geometry.polygon import points_in_polygon
 from goalnet_data.limits import InputLimits
-from goalnet_data.map_context import MapContextBuilder, MapContextConfig, _clip_polygon
+from goalnet_data.map_context import MapContextBuilder, MapContextConfig, clip_polygon
 from goalnet_data.sources.nuscenes.build_source import NuScenesSource
 from goalnet_data.sources.nuscenes.map_expansion import load_map
 from goalnet_data.sources.nuscenes.map_polygons import bridge_holes, load_polygons, tile_ring
@@ -126,7 +126,7 @@ def test_clip_polygon_matches_the_one_vertex_at_a_time_loop() -> None:
     box = (-10.0, 30.0, -12.0, 12.0)
     for _ in range(200):
         poly = rng.normal(0, 25, (int(rng.integers(3, 40)), 2))
-        got, want = _clip_polygon(poly, box), reference(poly, box)
+        got, want = clip_polygon(poly, box), reference(poly, box)
         assert got.shape == want.shape and np.array_equal(got, want)
 
 
