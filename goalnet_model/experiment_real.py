@@ -1,11 +1,12 @@
 """Synthetic -> real: the real evaluation sets of the experiment, per-actor metrics and bootstrap intervals.
 
 The models trained on synthetic City 1 are evaluated on real recorded data when it is present: the
-nuScenes-mini reconstruction (prediction ``mini_val`` split), the raw Argoverse 2 scenario(s) (``--source av2``),
-the raw Waymo Open Motion scenarios (``--source womd``) and the real MCAP logs (goalnet contract v1). The MCAP
-set holds the AV2 and WOMD scenarios again, converted (plus CommonRoad logs), so those rows are not independent
-evidence: :attr:`RealSet.same_scenes` names the overlap and the table says so. A set whose input directory is
-missing is reported as absent; the experiment runs without any of them.
+nuScenes-mini reconstruction (its prediction ``mini_val`` split, and every evaluation row of its 10 scenes), the
+raw Argoverse 2 scenario(s) (``--source av2``), the raw Waymo Open Motion scenarios (``--source womd``) and the
+real MCAP logs (goalnet contract v1). The MCAP set holds the AV2 and WOMD scenarios again, converted (plus
+CommonRoad logs), and mini_val is a subset of the 10 scenes, so those rows are not independent evidence:
+:attr:`RealSet.same_scenes` names the overlap and the table says so. A set whose input directory is missing is
+reported as absent; the experiment runs without any of them.
 """
 
 from __future__ import annotations
@@ -40,12 +41,13 @@ class RealSet:
     """One real evaluation set.
 
     Attributes:
-        key: short name (``nuscenes-mini``, ``av2``, ``womd``, ``mcap``).
+        key: short name (``nuscenes-mini``, ``nuscenes-mini-all``, ``av2``, ``womd``, ``mcap``).
         label: how the tables name it.
         source: the ``goalnet-data build --source`` name (``nuscenes``, ``av2``, ``womd``, ``mcap``).
         path: input directory.
         build_args: extra ``goalnet-data build`` arguments.
-        same_scenes: keys of the other sets that hold (some of) the same scenes in another format.
+        same_scenes: keys of the other sets that hold (some of) the same scenes: in another format (MCAP vs AV2 /
+            WOMD) or as a subset (nuScenes-mini ``mini_val`` of all 10 scenes).
     """
 
     key: str
@@ -66,14 +68,19 @@ class RealSet:
         return self.path.is_dir()
 
 
-REAL_SPECS: tuple[tuple[str, str, str, str, tuple[str, ...], tuple[str, ...]], ...] = (
-    ("nuscenes_mini", "nuscenes-mini", "nuScenes-mini (prediction mini_val)", "nuscenes",
-     ("--version", "v1.0-mini", "--split", "prediction:mini_val"), ()),
-    ("av2", "av2", "Argoverse 2 (raw scenario files)", "av2", (), ("mcap",)),
-    ("womd", "womd", "Waymo Open Motion (raw TFRecords)", "womd", (), ("mcap",)),
-    ("mcap", "mcap", "real MCAP logs (AV2, WOMD, CommonRoad)", "mcap", (), ("av2", "womd")),
+REAL_SPECS: tuple[tuple[str, str, str, str, str, tuple[str, ...], tuple[str, ...]], ...] = (
+    ("nuscenes_mini", "nuscenes-mini", "nuscenes-mini", "nuScenes-mini (prediction mini_val)", "nuscenes",
+     ("--version", "v1.0-mini", "--split", "prediction:mini_val"), ("nuscenes-mini-all",)),
+    ("nuscenes_mini_all", "nuscenes-mini-all", "nuscenes-mini", "nuScenes-mini (all 10 scenes)", "nuscenes",
+     ("--version", "v1.0-mini"), ("nuscenes-mini",)),
+    ("av2", "av2", "av2", "Argoverse 2 (raw scenario files)", "av2", (), ("mcap",)),
+    ("womd", "womd", "womd", "Waymo Open Motion (raw TFRecords)", "womd", (), ("mcap",)),
+    ("mcap", "mcap", "mcap", "real MCAP logs (AV2, WOMD, CommonRoad)", "mcap", (), ("av2", "womd")),
 )  # fmt: skip
-"""(``[data]`` field, key = folder name under GOALNET_REALDATA, label, source, build args, same scenes as)."""
+"""(``[data]`` field, key, folder name under GOALNET_REALDATA, label, source, build args, same scenes as).
+
+``nuscenes-mini-all`` is every evaluation row of the 10 nuScenes-mini scenes (no model trains on real data, so
+all of them are test rows: about 20x the actors of ``mini_val``, which it contains)."""
 
 
 def real_sets(data: dict[str, Any], base: Path) -> list[RealSet]:
@@ -85,10 +92,10 @@ def real_sets(data: dict[str, Any], base: Path) -> list[RealSet]:
     env = os.environ.get(REALDATA_ENV)
     named = {key for field, key, *_ in REAL_SPECS if field in data}
     out: list[RealSet] = []
-    for field, key, label, source, args, same in REAL_SPECS:
+    for field, key, folder, label, source, args, same in REAL_SPECS:
         if field not in data:
             continue
-        path = Path(env) / key if env else (base / str(data[field])).resolve()
+        path = Path(env) / folder if env else (base / str(data[field])).resolve()
         out.append(RealSet(key, label, source, path, args, tuple(k for k in same if k in named)))
     return out
 

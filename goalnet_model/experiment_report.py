@@ -190,9 +190,10 @@ def _real_rows(exp: Experiment, results: Results, models: Sequence[str], data: d
                          + f" | {cell(change, 1)} % |")  # fmt: skip
     overlap = [r for r in sets if r.same_scenes]
     if overlap:
-        lines += ["", "Rows whose \"same scenes as\" is filled are the same recorded scenes in another format (the "
-                  "MCAP logs are converted copies of the AV2 and WOMD scenarios, plus CommonRoad logs): they are one "
-                  "piece of evidence, not independent ones."]  # fmt: skip
+        lines += ["", "Rows whose \"same scenes as\" is filled share recorded scenes with those sets: the MCAP logs "
+                  "are converted copies of the AV2 and WOMD scenarios (plus CommonRoad logs), and nuScenes-mini's "
+                  "prediction mini_val actors are among its all-scenes rows. Such rows are one piece of evidence, "
+                  "not independent ones."]  # fmt: skip
     return lines
 
 

@@ -32,7 +32,13 @@ def test_the_committed_experiment_file_parses_and_scales() -> None:
         "GoalNet-2T (actor frame)",
     ]
     assert all(m.hidden == exp.train.model.hidden and m.residual for m in exp.models)
-    assert [r.key for r in real_sets(exp.data, exp.base_dir)] == ["nuscenes-mini", "av2", "womd", "mcap"]
+    assert [r.key for r in real_sets(exp.data, exp.base_dir)] == [
+        "nuscenes-mini",
+        "nuscenes-mini-all",
+        "av2",
+        "womd",
+        "mcap",
+    ]
 
 
 def test_real_set_discovery_sources_flags_and_overlap(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -41,14 +47,17 @@ def test_real_set_discovery_sources_flags_and_overlap(monkeypatch: pytest.Monkey
     sets = {r.key: r for r in real_sets(exp.data, exp.base_dir)}
     assert {k: (r.source, r.input_flag) for k, r in sets.items()} == {
         "nuscenes-mini": ("nuscenes", "--dataroot"),
+        "nuscenes-mini-all": ("nuscenes", "--dataroot"),
         "av2": ("av2", "--dataroot"),
         "womd": ("womd", "--input"),
         "mcap": ("mcap", "--input"),
     }
     assert sets["av2"].path == (ROOT.parent / "shared" / "realdata" / "av2").resolve()
     assert sets["mcap"].same_scenes == ("av2", "womd") and sets["womd"].same_scenes == ("mcap",)
-    assert sets["nuscenes-mini"].same_scenes == ()
-    only = {k: v for k, v in exp.data.items() if k not in ("mcap", "womd")}  # overlap only with named sets
+    assert sets["nuscenes-mini"].same_scenes == ("nuscenes-mini-all",)
+    assert sets["nuscenes-mini-all"].path == sets["nuscenes-mini"].path  # one copy, two row sets
+    assert "--split" in sets["nuscenes-mini"].build_args and "--split" not in sets["nuscenes-mini-all"].build_args
+    only = {k: v for k, v in exp.data.items() if k not in ("mcap", "womd", "nuscenes_mini_all")}  # named sets only
     assert {r.key: r.same_scenes for r in real_sets(only, exp.base_dir)} == {"nuscenes-mini": (), "av2": ()}
 
 
@@ -59,9 +68,10 @@ def test_real_sets_follow_the_env_override_and_absent_ones_are_not_built(
     monkeypatch.setenv(REALDATA_ENV, str(tmp_path / "real"))
     exp = load_experiment(TOML)
     sets = {r.key: r for r in real_sets(exp.data, exp.base_dir)}
-    assert {k: r.path for k, r in sets.items()} == {k: tmp_path / "real" / k for k in sets}
+    folder = {"nuscenes-mini-all": "nuscenes-mini"}  # the same copy under the override
+    assert {k: r.path for k, r in sets.items()} == {k: tmp_path / "real" / folder.get(k, k) for k in sets}
     assert [k for k, r in sets.items() if r.present] == ["av2"]
-    for key in ("nuscenes-mini", "womd", "mcap"):
+    for key in ("nuscenes-mini", "nuscenes-mini-all", "womd", "mcap"):
         assert build_real(sets[key], tmp_path / "work", "goalnet-paper") is None
     assert not (tmp_path / "work").exists()
 
