@@ -25,7 +25,10 @@ class InputLimits:
         max_lane_length_m: one lane or lane connector (nuScenes-mini: longest 269 m).
         max_map_lane_length_m: all lanes of one map together (nuScenes boston-seaport: 35 km).
         max_lane_points: centerline points of one lane as stored or after discretization (real: < 1,100).
-        max_map_points: centerline points of one map after discretization (boston at 0.25 m: 0.14 M).
+        max_map_points: centerline points of one map after discretization (boston at 0.25 m: 0.14 M); also
+            the vertices of all of a map's crosswalk and drivable-area polygons, before and after tiling.
+        max_polygon_points: vertices of one crosswalk or drivable-area polygon, holes included (real: the
+            largest nuScenes drivable area, onenorth, about 12 k).
         max_coordinate_m: |x|, |y| of any map or agent coordinate in the world frame (nuScenes < 3,000 m;
             UTM northings < 1e7 m).
         max_map_extent_m: width and height of a map's lane bounding box (nuScenes < 2 km).
@@ -48,6 +51,7 @@ class InputLimits:
     max_map_lane_length_m: float = 5_000_000.0
     max_lane_points: int = 200_000
     max_map_points: int = 20_000_000
+    max_polygon_points: int = 1_000_000
     max_coordinate_m: float = 1e8
     max_map_extent_m: float = 1e6
     max_json_depth: int = 64

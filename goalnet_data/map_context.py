@@ -276,6 +276,10 @@ def clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
     return verts
 
 
+CLIP_CHUNK_VERTICES = 1 << 20
+"""Polygon vertices clipped at once by :meth:`MapContextBuilder.columns` (bounds its temporaries to ~200 MB)."""
+
+
 def _quantize(xy: Array, quantum_m: float) -> F32:
     """Round to multiples of ``quantum_m`` (0: no rounding) and cast to float32."""
     out: F32 = (np.round(xy / quantum_m) * quantum_m if quantum_m > 0 else xy).astype(np.float32)
@@ -432,12 +436,23 @@ class MapContextBuilder:
         else:
             row = poly = np.zeros(0, np.int64)
         sizes = self.polygon_offsets[poly + 1] - self.polygon_offsets[poly]
-        pair = np.repeat(np.arange(len(row)), sizes)
-        vert = np.arange(len(pair)) - np.repeat(np.cumsum(sizes) - sizes, sizes) + self.polygon_offsets[poly[pair]]
-        local = _to_actor(self.polygon_points[vert], pose[row[pair]])
-        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        verts, offsets = clip_polygons(local, offsets, self.box)
-        counts_per_pair = np.diff(offsets)
+        # (row, polygon) pairs in chunks of about CLIP_CHUNK_VERTICES vertices: the clip's temporaries grow with
+        # rows x vertices (a large polygon near many rows), the results do not depend on the chunking
+        ends = np.cumsum(sizes)
+        parts: list[tuple[Array, IntArray]] = []
+        start = 0
+        while start < len(row):
+            base = int(ends[start - 1]) if start else 0
+            stop = max(start + 1, int(np.searchsorted(ends, base + CLIP_CHUNK_VERTICES, side="right")))
+            r, p, n = row[start:stop], poly[start:stop], sizes[start:stop]
+            pair = np.repeat(np.arange(len(r)), n)
+            vert = np.arange(len(pair)) - np.repeat(np.cumsum(n) - n, n) + self.polygon_offsets[p[pair]]
+            local = _to_actor(self.polygon_points[vert], pose[r[pair]])
+            v, off = clip_polygons(local, np.concatenate([[0], np.cumsum(n)]).astype(np.int64), self.box)
+            parts.append((v, np.diff(off)))
+            start = stop
+        verts = np.concatenate([v for v, _ in parts]) if parts else np.zeros((0, 2))
+        counts_per_pair = np.concatenate([c for _, c in parts]) if parts else np.zeros(0, np.int64)
         keep = counts_per_pair >= 3
         verts = verts[np.repeat(keep, counts_per_pair)]
         vert_counts = counts_per_pair[keep]

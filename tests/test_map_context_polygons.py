@@ -49,3 +49,19 @@ def test_polygon_columns_equal_a_per_row_loop() -> None:
             assert np.allclose(np.array(g, dtype=np.float32), w, atol=1.0 / 64)
         total += len(want)
     assert total > 20
+
+
+def test_polygon_columns_do_not_depend_on_the_clip_chunk(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from goalnet_data import map_context as M
+
+    scene = toy_scene(seed=3)
+    rng = np.random.default_rng(4)
+    lo = np.array([scene.tracks.x[scene.tracks.valid].min(), scene.tracks.y[scene.tracks.valid].min()])
+    hi = np.array([scene.tracks.x[scene.tracks.valid].max(), scene.tracks.y[scene.tracks.valid].max()])
+    areas = [rng.uniform(lo - 30, hi + 30, (int(rng.integers(3, 40)), 2)) for _ in range(12)]
+    scene = dataclasses.replace(scene, drivable_areas=tuple(areas))
+    poses = np.column_stack([rng.uniform(lo, hi, (40, 2)), rng.uniform(-np.pi, np.pi, 40)])
+    whole = MapContextBuilder(scene)._polygon_columns(poses)
+    monkeypatch.setattr(M, "CLIP_CHUNK_VERTICES", 7)  # smaller than most polygons: one pair per chunk
+    chunked = MapContextBuilder(scene)._polygon_columns(poses)
+    assert whole["map_polygon_xy"].to_pylist() and all(whole[k].equals(chunked[k]) for k in whole)

@@ -13,26 +13,31 @@
   a few rings of thousands of vertices covering the whole map, and clipping those for every row cost more than
   the rest of the build; the pieces fill the same area.
 - Rings with fewer than 3 nodes (exterior or hole) are dropped; a layer missing from the file means none (the
-  lane reader does not need these layers). Dangling polygon or node tokens raise
-  :class:`~goalnet_data.errors.SourceFormatError` naming the file, record and field; the vertices of all
-  polygons together are bounded by ``InputLimits.max_map_points`` (node coordinates are checked against
-  ``max_coordinate_m`` when the map's nodes are read).
+  lane reader does not need these layers); a polygon token listed twice in the drivable area is taken once.
+  A hole reaching outside its exterior's bounding box is dropped with a warning (under the even-odd fill it
+  would add area). Dangling polygon or node tokens raise :class:`~goalnet_data.errors.SourceFormatError`
+  naming the file, record and field; one polygon's vertices
+  are bounded by ``InputLimits.max_polygon_points``, all polygons' together, and the tiled pieces', by
+  ``max_map_points`` (node coordinates are checked against ``max_coordinate_m`` when the map's nodes are read).
 """
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from goalnet_data.errors import SourceFormatError
+from goalnet_data.errors import InputLimitError, SourceFormatError
 from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most
 from goalnet_data.map_context import clip_polygon
 from goalnet_data.sources.nuscenes.records import RecordReader
 
 Array = NDArray[np.float64]
+
+log = logging.getLogger(__name__)
 
 TILE_M = 128.0
 """Grid cell of :func:`tile_ring` (the map-context window is 56 x 56 m by default)."""
@@ -45,17 +50,25 @@ MAX_BRIDGE_WORK = 50_000_000
 """Bound on (exterior vertices searched) x (holes) when choosing bridge ends (a coarser search beyond it)."""
 
 
-def tile_ring(ring: Array, cell_m: float = TILE_M, min_vertices: int = TILE_MIN_VERTICES) -> list[Array]:
+def tile_ring(
+    ring: Array, cell_m: float = TILE_M, min_vertices: int = TILE_MIN_VERTICES, max_work: int | None = None
+) -> list[Array]:
     """The ring cut into pieces no wider or taller than ``cell_m`` (or of at most ``min_vertices`` vertices).
 
     Pieces are halved at the middle of their longer side, recursively, with the same clip as the map context;
     each half keeps every inside point's winding number, so the pieces' even-odd fills together cover what the
-    ring's fill covers. Work is about (vertices) x log2(extent / cell_m), whatever the coordinates (a ring
-    spanning 1e8 m is cut about 40 times deep, not into 1e11 cells). A ring that needs no cut is returned as it is.
+    ring's fill covers. A ring that needs no cut is returned as it is. Work is about (vertices) x
+    log2(extent / cell_m) for real rings, but a ring whose every cut line crosses many of its edges (a zigzag of
+    thin strips) keeps that many vertices in both halves: ``max_work`` bounds the vertices of all the halves
+    made (intermediate ones included).
+
+    Raises:
+        ValueError: the halves made would exceed ``max_work`` vertices.
     """
     out: list[Array] = []
     todo = [ring]
     inf = float("inf")
+    work = 0
     while todo:
         piece = todo.pop()
         lo, hi = piece.min(axis=0), piece.max(axis=0)
@@ -71,6 +84,9 @@ def tile_ring(ring: Array, cell_m: float = TILE_M, min_vertices: int = TILE_MIN_
             halves = ((-inf, inf, -inf, mid), (-inf, inf, mid, inf))
         for box in reversed(halves):
             half = clip_polygon(piece, box)
+            work += len(half)
+            if max_work is not None and work > max_work:
+                raise ValueError(f"tiling makes more than {max_work} vertices")
             if len(half) >= 3:
                 todo.append(half)
     return out
@@ -121,6 +137,9 @@ class _Polygons:
             self.records[self.rd.str_(r, i, "token")] = (i, r)
         self.nodes = nodes
         self.vertices = 0
+        self.tiled = 0  # vertices of the drivable-area pieces (and the halves made on the way), all rings
+        self.seen: set[str] = set()  # drivable-area polygons already taken (a token listed twice adds nothing)
+        self.bad_holes = 0
 
     def _ring(self, token: str, field: str, node_tokens: list[str]) -> Array:
         pts = []
@@ -144,14 +163,41 @@ class _Polygons:
         raw_holes = (rec.get("holes") or []) if holes else []
         if not isinstance(raw_holes, list):
             raise SourceFormatError(self.path, token, "holes", "expected a list of {node_tokens: [...]}")
+        lo, hi = ext.min(axis=0), ext.max(axis=0)
         for j, h in enumerate(raw_holes):
             nodes = h.get("node_tokens") if isinstance(h, dict) else None
             if not isinstance(nodes, list) or not all(isinstance(n, str) for n in nodes):
                 raise SourceFormatError(self.path, token, f"holes[{j}].node_tokens", "expected a list of node tokens")
-            inner.append(self._ring(token, f"holes[{j}].node_tokens", nodes))
-        self.vertices += len(ext) + sum(len(h) + 2 for h in inner)  # the bridged ring's size, checked first
+            hole = self._ring(token, f"holes[{j}].node_tokens", nodes)
+            if len(hole) and not ((hole >= lo).all() and (hole <= hi).all()):
+                # a hole reaching outside its exterior's box would add area under the even-odd fill: dropped
+                self.bad_holes += 1
+                log.warning("%s: polygon %s holes[%d] lies outside its exterior: dropped", self.path, token, j)
+                continue
+            inner.append(hole)
+        size = len(ext) + sum(len(h) + 2 for h in inner)  # the bridged ring's size
+        check_at_most(size, self.limits.max_polygon_points, self.path, token, layer, "polygon vertices")
+        self.vertices += size
         check_at_most(self.vertices, self.limits.max_map_points, self.path, token, layer, "polygon vertices")
         return bridge_holes(ext, inner)
+
+    def tiles(self, token: str, owner: str) -> list[Array]:
+        """The drivable-area polygon ``token`` as :func:`tile_ring` pieces; none when taken before or < 3 nodes."""
+        if token in self.seen:
+            return []
+        self.seen.add(token)
+        ring = self.ring(token, "drivable_area", owner, holes=True)
+        if ring is None:
+            return []
+        budget = self.limits.max_map_points - self.tiled
+        try:
+            pieces = tile_ring(ring, max_work=budget)
+        except ValueError:
+            raise InputLimitError(
+                self.path, token, "drivable_area", f"tiling the drivable area makes more than {budget} vertices"
+            ) from None
+        self.tiled += sum(len(p) for p in pieces)
+        return pieces
 
 
 def _layer(path: Path, data: dict[str, Any], layer: str) -> list[Any]:
@@ -190,7 +236,5 @@ def load_polygons(
         r = rd.obj(rec, i)
         owner = rd.str_(r, i, "token")
         for tok in rd.str_list(r, i, "polygon_tokens"):
-            ring = polys.ring(tok, "drivable_area", owner, holes=True)
-            if ring is not None:
-                drivable.extend(tile_ring(ring))
+            drivable.extend(polys.tiles(tok, owner))
     return tuple(crosswalks), tuple(drivable)

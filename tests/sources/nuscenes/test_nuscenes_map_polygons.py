@@ -185,12 +185,67 @@ def test_polygon_vertices_are_bounded_by_the_map_point_limit(tmp_path: Path) -> 
     nodes = _nodes_of("n", ring)
     doc = _map_doc(
         nodes,
-        [{"token": "P", "exterior_node_tokens": list(nodes), "holes": []}],
-        drivable_area=[{"token": "DA", "polygon_tokens": ["P", "P", "P"]}],
-    )
+        [{"token": t, "exterior_node_tokens": list(nodes), "holes": []} for t in ("P1", "P2", "P3")],
+        drivable_area=[{"token": "DA", "polygon_tokens": ["P1", "P2", "P3"]}],
+    )  # three polygons on the same nodes: 150 vertices
     assert len(load_polygons(tmp_path / "m.json", doc, nodes, InputLimits(max_map_points=150))[1]) == 3
     with pytest.raises(InputLimitError):
         load_polygons(tmp_path / "m.json", doc, nodes, InputLimits(max_map_points=149))
+    with pytest.raises(InputLimitError, match="polygon vertices"):  # one polygon over its own bound
+        load_polygons(tmp_path / "m.json", doc, nodes, InputLimits(max_polygon_points=49))
+
+
+def test_a_polygon_listed_twice_is_taken_once(tmp_path: Path) -> None:
+    ring = _square(0, 0, 10, 10)
+    nodes = _nodes_of("n", ring)
+    doc = _map_doc(
+        nodes,
+        [{"token": "P", "exterior_node_tokens": list(nodes), "holes": []}],
+        drivable_area=[{"token": "DA", "polygon_tokens": ["P", "P"]}, {"token": "DB", "polygon_tokens": ["P"]}],
+    )  # twice would cancel under the even-odd fill
+    drivable = load_polygons(tmp_path / "m.json", doc, nodes, InputLimits(max_map_points=4))[1]
+    assert len(drivable) == 1 and np.array_equal(drivable[0], ring)
+
+
+def test_a_hole_outside_its_exterior_is_dropped(tmp_path: Path) -> None:
+    ext, inside, outside = _square(0, 0, 10, 10), _square(2, 2, 4, 4), _square(20, 20, 22, 22)
+    nodes = {**_nodes_of("e", ext), **_nodes_of("i", inside), **_nodes_of("o", outside)}
+    doc = _map_doc(
+        nodes,
+        [{"token": "P", "exterior_node_tokens": [f"e{k}" for k in range(4)],
+          "holes": [{"node_tokens": [f"o{k}" for k in range(4)]}, {"node_tokens": [f"i{k}" for k in range(4)]}]}],
+        drivable_area=[{"token": "DA", "polygon_tokens": ["P"]}],
+    )  # fmt: skip
+    (ring,) = load_polygons(tmp_path / "m.json", doc, nodes)[1]
+    assert np.array_equal(ring, bridge_holes(ext, [inside]))  # the outside hole would have added area
+
+
+def _comb(width: float, teeth: int) -> np.ndarray:
+    """A simple ring: a spine at x in [0, 1] with ``teeth`` 1 m strips reaching to x = ``width``; every cut across
+    the strips crosses 2 x teeth edges, so both halves keep about as many vertices as the ring."""
+    pts = [(0.0, 0.0)]
+    for k in range(teeth):
+        y = 2.0 * k
+        pts += [(width, y), (width, y + 1), (1.0, y + 1), (1.0, y + 2)]
+    pts += [(0.0, 2.0 * teeth)]
+    return np.array(pts, dtype=np.float64)
+
+
+def test_tiling_work_is_bounded_for_a_ring_every_cut_crosses_many_times(tmp_path: Path) -> None:
+    ring = _comb(131_072.0, 30)
+    with pytest.raises(ValueError, match="more than 10000"):
+        tile_ring(ring, max_work=10_000)
+    nodes = _nodes_of("n", ring)
+    doc = _map_doc(
+        nodes,
+        [{"token": "P", "exterior_node_tokens": list(nodes), "holes": []}],
+        drivable_area=[{"token": "DA", "polygon_tokens": ["P"]}],
+    )
+    with pytest.raises(InputLimitError) as exc:
+        load_polygons(tmp_path / "m.json", doc, nodes, InputLimits(max_map_points=50_000))
+    assert "m.json" in str(exc.value) and "drivable_area" in str(exc.value)
+    small = _comb(1_000.0, 30)  # the same shape over 1 km tiles within the bound
+    assert sum(len(p) for p in tile_ring(small, max_work=50_000)) > len(small)
 
 
 def test_hand_made_dataroot_scene_carries_the_map_polygons(tmp_path: Path) -> None:
