@@ -32,6 +32,7 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from goalnet_data.config import MapContextConfig
+from goalnet_data.geometry.polygon import clip_polygons
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene.scene import Scene
@@ -233,47 +234,6 @@ def clip_segments(a: Array, b: Array, box: Box) -> tuple[Array, Array, NDArray[n
     t1 = np.min(np.where(p > 0, r, 1.0), axis=1, initial=1.0)
     outside_parallel = (zero & (q < 0)).any(axis=1)
     return t0, t1, (t0 <= t1) & ~outside_parallel
-
-
-def clip_polygons(verts: Array, offsets: IntArray, box: tuple[float, float, float, float]) -> tuple[Array, IntArray]:
-    """Sutherland-Hodgman clip of many polygons to the box (``box`` = x0, x1, y0, y1) at once.
-
-    (V, 2) vertices and (P + 1,) offsets in, the same for the clips out: polygon p is
-    ``verts[offsets[p]:offsets[p + 1]]``, and its clip (which may have fewer than 3 vertices; empty when nothing is
-    left) is what the one-vertex-at-a-time loop gives: per window edge, vertex i emits itself when inside, then the
-    crossing of edge (i, i+1) when that edge crosses the clip line (the tests keep that loop as the oracle).
-    """
-    x0, x1, y0, y1 = box
-    out, off = verts, np.asarray(offsets, dtype=np.int64)
-    for axis, limit, keep_below in ((0, x1, True), (0, x0, False), (1, y1, True), (1, y0, False)):
-        if len(out) == 0:
-            break
-        sizes = np.diff(off)
-        owner = np.repeat(np.arange(len(sizes)), sizes)
-        nxt_i = np.arange(1, len(out) + 1)
-        last = off[1:][sizes > 0] - 1
-        nxt_i[last] = off[:-1][sizes > 0]  # each polygon's last vertex is followed by its first
-        v = out[:, axis] - limit
-        inside = v <= 0 if keep_below else v >= 0
-        nxt = out[nxt_i]
-        cross = inside != inside[nxt_i]
-        with np.errstate(divide="ignore", invalid="ignore"):  # t is only used where the edge crosses
-            t = v / (v - v[nxt_i])
-            hit = out + t[:, None] * (nxt - out)
-        both = np.empty((len(out), 2, 2))
-        both[:, 0] = out
-        both[:, 1] = hit
-        keep = np.stack([inside, cross], axis=1)
-        out = both[keep]
-        new_sizes = np.bincount(owner, weights=keep.sum(axis=1), minlength=len(sizes)).astype(np.int64)
-        off = np.concatenate([[0], np.cumsum(new_sizes)]).astype(np.int64)
-    return out, off
-
-
-def clip_polygon(poly: Array, box: tuple[float, float, float, float]) -> Array:
-    """:func:`clip_polygons` of one (M, 2) polygon (used to tile large source polygons)."""
-    verts, _ = clip_polygons(np.asarray(poly, dtype=np.float64), np.array([0, len(poly)], dtype=np.int64), box)
-    return verts
 
 
 CLIP_CHUNK_VERTICES = 1 << 20

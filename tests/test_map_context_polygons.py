@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 from map_context_reference import clip_polygon_reference
 
-from goalnet_data.map_context import MapContextBuilder, _to_actor, clip_polygons, quantize
+from goalnet_data.geometry.polygon import clip_polygons
+from goalnet_data.map_context import MapContextBuilder, _to_actor, quantize
 from goalnet_data.testing import toy_scene
 
 

@@ -9,6 +9,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+_F64 = NDArray[np.float64]
+_I64 = NDArray[np.int64]
+
 
 def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_]:
     """Even-odd (ray casting) point-in-polygon test.
@@ -59,3 +62,44 @@ def distance_to_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.flo
     d = np.hypot(*(p[:, None, :] - closest).transpose(2, 0, 1)).min(axis=1)
     out: NDArray[np.float64] = np.where(points_in_polygon(p, v), 0.0, d)
     return out
+
+
+def clip_polygons(verts: _F64, offsets: _I64, box: tuple[float, float, float, float]) -> tuple[_F64, _I64]:
+    """Sutherland-Hodgman clip of many polygons to the box (``box`` = x0, x1, y0, y1) at once.
+
+    (V, 2) vertices and (P + 1,) offsets in, the same for the clips out: polygon p is
+    ``verts[offsets[p]:offsets[p + 1]]``, and its clip (which may have fewer than 3 vertices; empty when nothing is
+    left) is what the one-vertex-at-a-time loop gives: per window edge, vertex i emits itself when inside, then the
+    crossing of edge (i, i+1) when that edge crosses the clip line (the tests keep that loop as the oracle).
+    """
+    x0, x1, y0, y1 = box
+    out, off = verts, np.asarray(offsets, dtype=np.int64)
+    for axis, limit, keep_below in ((0, x1, True), (0, x0, False), (1, y1, True), (1, y0, False)):
+        if len(out) == 0:
+            break
+        sizes = np.diff(off)
+        owner = np.repeat(np.arange(len(sizes)), sizes)
+        nxt_i = np.arange(1, len(out) + 1)
+        last = off[1:][sizes > 0] - 1
+        nxt_i[last] = off[:-1][sizes > 0]  # each polygon's last vertex is followed by its first
+        v = out[:, axis] - limit
+        inside = v <= 0 if keep_below else v >= 0
+        nxt = out[nxt_i]
+        cross = inside != inside[nxt_i]
+        with np.errstate(divide="ignore", invalid="ignore"):  # t is only used where the edge crosses
+            t = v / (v - v[nxt_i])
+            hit = out + t[:, None] * (nxt - out)
+        both = np.empty((len(out), 2, 2))
+        both[:, 0] = out
+        both[:, 1] = hit
+        keep = np.stack([inside, cross], axis=1)
+        out = both[keep]
+        new_sizes = np.bincount(owner, weights=keep.sum(axis=1), minlength=len(sizes)).astype(np.int64)
+        off = np.concatenate([[0], np.cumsum(new_sizes)]).astype(np.int64)
+    return out, off
+
+
+def clip_polygon(poly: _F64, box: tuple[float, float, float, float]) -> _F64:
+    """:func:`clip_polygons` of one (M, 2) polygon (used to tile large source polygons)."""
+    verts, _ = clip_polygons(np.asarray(poly, dtype=np.float64), np.array([0, len(poly)], dtype=np.int64), box)
+    return verts

@@ -7,7 +7,7 @@
   rings, so each hole is joined to its exterior by a two-way bridge (:func:`bridge_holes`): the ring goes out
   to the hole, around it and back the same way. Filled with the even-odd rule (OpenCV ``fillPoly``, which the
   rasters and renders use) the bridges cancel and the ring covers the exterior minus its holes; clipping to a
-  window (Sutherland-Hodgman, :mod:`goalnet_data.map_context`) keeps that property (it keeps every inside
+  window (Sutherland-Hodgman, :mod:`goalnet_data.geometry.polygon`) keeps that property (it keeps every inside
   point's winding number). A drivable-area ring wider or taller than :data:`TILE_M` is cut into pieces no
   larger than that (:func:`tile_ring`, halving with the same clip), once per map: a real map's drivable area is
   a few rings of thousands of vertices covering the whole map, and clipping those for every row cost more than
@@ -31,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.errors import InputLimitError, SourceFormatError
+from goalnet_data.geometry.polygon import clip_polygon
 from goalnet_data.limits import DEFAULT_LIMITS, InputLimits, check_at_most
-from goalnet_data.map_context import clip_polygon
 from goalnet_data.sources.nuscenes.records import RecordReader
 
 Array = NDArray[np.float64]

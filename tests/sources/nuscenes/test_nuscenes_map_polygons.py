@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from goalnet_data.errors import InputLimitError, SourceFormatError
-from goalnet_data.geometry.polygon import points_in_polygon
+from goalnet_data.geometry.polygon import clip_polygon, points_in_polygon
 from goalnet_data.limits import InputLimits
-from goalnet_data.map_context import MapContextBuilder, MapContextConfig, clip_polygon
+from goalnet_data.map_context import MapContextBuilder, MapContextConfig
 from goalnet_data.sources.nuscenes.build_source import NuScenesSource
 from goalnet_data.sources.nuscenes.map_expansion import load_map
 from goalnet_data.sources.nuscenes.map_polygons import bridge_holes, load_polygons, tile_ring
