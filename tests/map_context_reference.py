@@ -8,10 +8,10 @@ Array = np.ndarray
 
 
 def clip_polygon_reference(poly: Array, box: tuple[float, float, float, float]) -> Array:
-    """Sutherland-Hodgman clip of one (M, 2) polygon to the box; may return fewer than 3 vertices.
+    """Sutherland-Hodgman clip of one (M, 2) polygon to the box (x0, x1, y0, y1), one vertex at a time.
 
     Per window edge: vertex i emits itself when inside, then the crossing of edge (i, i+1) when that edge crosses
-    the clip line (vectorized over the vertices; the same arithmetic and order as the one-vertex loop).
+    the clip line. May return fewer than 3 vertices.
     """
     x0, x1, y0, y1 = box
     out = poly
@@ -20,17 +20,12 @@ def clip_polygon_reference(poly: Array, box: tuple[float, float, float, float]) 
             break
         v = out[:, axis] - limit
         inside = v <= 0 if keep_below else v >= 0
-        if inside.all():
-            continue
-        nxt = np.concatenate([out[1:], out[:1]])
-        v_n = np.concatenate([v[1:], v[:1]])
-        cross = inside != np.concatenate([inside[1:], inside[:1]])
-        with np.errstate(divide="ignore", invalid="ignore"):  # t is only used where the edge crosses
-            t = v / (v - v_n)
-            hit = out + t[:, None] * (nxt - out)
-        both = np.empty((len(out), 2, 2))
-        both[:, 0] = out
-        both[:, 1] = hit
-        keep = np.stack([inside, cross], axis=1)
-        out = both[keep]
+        nxt, v_n, in_n = np.roll(out, -1, axis=0), np.roll(v, -1), np.roll(inside, -1)
+        pts = []
+        for i in range(len(out)):
+            if inside[i]:
+                pts.append(out[i])
+            if inside[i] != in_n[i]:
+                pts.append(out[i] + v[i] / (v[i] - v_n[i]) * (nxt[i] - out[i]))
+        out = np.array(pts).reshape(-1, 2)
     return out

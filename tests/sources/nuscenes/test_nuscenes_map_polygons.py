@@ -9,6 +9,7 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+from map_context_reference import clip_polygon_reference
 
 from goalnet_data.errors import InputLimitError, SourceFormatError
 from goalnet_data.geometry.polygon import clip_polygon, points_in_polygon
@@ -104,29 +105,11 @@ def test_no_holes_or_degenerate_holes_leave_the_exterior_as_it_is() -> None:
 
 
 def test_clip_polygon_matches_the_one_vertex_at_a_time_loop() -> None:
-    def reference(poly: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
-        x0, x1, y0, y1 = box
-        out = poly
-        for axis, limit, keep_below in ((0, x1, True), (0, x0, False), (1, y1, True), (1, y0, False)):
-            if len(out) == 0:
-                break
-            v = out[:, axis] - limit
-            inside = v <= 0 if keep_below else v >= 0
-            nxt, v_n, in_n = np.roll(out, -1, axis=0), np.roll(v, -1), np.roll(inside, -1)
-            pts = []
-            for i in range(len(out)):
-                if inside[i]:
-                    pts.append(out[i])
-                if inside[i] != in_n[i]:
-                    pts.append(out[i] + v[i] / (v[i] - v_n[i]) * (nxt[i] - out[i]))
-            out = np.array(pts).reshape(-1, 2)
-        return out
-
     rng = np.random.default_rng(3)
     box = (-10.0, 30.0, -12.0, 12.0)
     for _ in range(200):
         poly = rng.normal(0, 25, (int(rng.integers(3, 40)), 2))
-        got, want = clip_polygon(poly, box), reference(poly, box)
+        got, want = clip_polygon(poly, box), clip_polygon_reference(poly, box)
         assert got.shape == want.shape and np.array_equal(got, want)
 
 
