@@ -29,10 +29,11 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
-from goalnet_data.map_context import MapContextBatch, map_context_batch
+from goalnet_data.map_context import MapContextBatch, map_context_batch, nested_points
 from goalnet_data.render import has_map_context
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.shards.dataset import ShardDataset
+from goalnet_data.shards.tensors import column_values
 
 MOVING_MPS = 1.0
 """A vehicle at or above this speed is moving."""
@@ -41,6 +42,11 @@ STANDING_MPS = 0.5
 """A vehicle below this speed stands still."""
 
 _COLUMNS = ("scene_id", "category", "speed_mps", "num_goals", "is_parked")
+_LANE_COLUMN = "map_lane_xy"
+"""The one map context column the checks read (:func:`nearest_lane_distances` uses only the lane points)."""
+
+READ_ROWS = 8192
+"""Rows :func:`diagnose_dataset` counts together (whole record batches): bounds its memory on any shard size."""
 _VEHICLE_VALUES = np.array([c.value for c in AgentCategory if c.is_vehicle], dtype=np.int64)
 
 
@@ -123,7 +129,7 @@ class DiagnosticCounts:
         """
         if table.num_rows == 0:
             return
-        col = {c: np.asarray(table.column(c).to_numpy(zero_copy_only=False)) for c in _COLUMNS}
+        col = {c: column_values(table.column(c)) for c in _COLUMNS if c != "scene_id"}
         speed = np.nan_to_num(col["speed_mps"].astype(np.float64))
         vehicle = np.isin(col["category"].astype(np.int64), _VEHICLE_VALUES)
         zero = col["num_goals"].astype(np.int64) == 0
@@ -131,27 +137,34 @@ class DiagnosticCounts:
         standing = vehicle & (speed < STANDING_MPS)
         self.rows += table.num_rows
         self.parked_flagged += int(col["is_parked"].astype(bool).sum())
-        scene_ids = col["scene_id"].astype(str)
-        for scene in np.unique(scene_ids):
-            m = scene_ids == scene
-            c = self.scenes.setdefault(str(scene), _SceneCounts())
-            c.vehicles += int((m & vehicle).sum())
-            c.moving += int((m & moving).sum())
-            c.moving_zero += int((m & moving & zero).sum())
-            c.standing += int((m & standing).sum())
-            c.standing_zero += int((m & standing & zero).sum())
-            c.zero += int((m & zero).sum())
+        names, scene_of = _scene_codes(table.column("scene_id"))
+        per_scene = np.stack(
+            [
+                np.bincount(scene_of, weights=w, minlength=len(names))
+                for w in (vehicle, moving, moving & zero, standing, standing & zero, zero)
+            ]
+        ).astype(np.int64)
+        for k, scene in enumerate(names):
+            c = self.scenes.setdefault(scene, _SceneCounts())
+            c.vehicles += int(per_scene[0, k])
+            c.moving += int(per_scene[1, k])
+            c.moving_zero += int(per_scene[2, k])
+            c.standing += int(per_scene[3, k])
+            c.standing_zero += int(per_scene[4, k])
+            c.zero += int(per_scene[5, k])
         if contexts is None:
             return
         self.map_rows += table.num_rows
         rows = np.flatnonzero(moving)
         if isinstance(contexts, MapContextBatch):
-            distances = nearest_lane_distances(contexts, rows).tolist()
+            distances = nearest_lane_distances(contexts, rows)
         else:
             read = contexts if callable(contexts) else contexts.__getitem__
-            distances = [nearest_lane_m(read(i).lane_xy) for i in rows.tolist()]
-        for i, d in zip(rows.tolist(), distances, strict=True):
-            self.lane_distance_m.setdefault(str(scene_ids[i]), []).append(d)
+            distances = np.array([nearest_lane_m(read(i).lane_xy) for i in rows.tolist()], dtype=np.float64)
+        owner = scene_of[rows]
+        present, first = np.unique(owner, return_index=True)
+        for k in present[np.argsort(first)].tolist():  # scenes in order of their first row, distances in row order
+            self.lane_distance_m.setdefault(names[k], []).extend(distances[owner == k].tolist())
 
     def findings(self, thresholds: Thresholds | None = None, search_radius_m: float = 2.0) -> list[Finding]:
         """The warnings these counts call for (an empty list: nothing suspicious)."""
@@ -372,18 +385,65 @@ def search_radius_of(dataset: ShardDataset) -> float:
 
 
 def diagnose_dataset(dataset: ShardDataset) -> DiagnosticCounts:
-    """Counts over a whole dataset, reading only the columns the checks use (every shard through open_shard)."""
+    """Counts over a whole dataset, reading only the columns the checks use (every shard through open_shard).
+
+    The record batches of a shard are counted together, up to :data:`READ_ROWS` rows at a time (the counts are
+    additive: the same as batch by batch), and of the map context only the lane points are read.
+    """
     counts = DiagnosticCounts()
     for index, info in enumerate(dataset.shards):
         names = dataset.open_shard(index).schema.names
-        wanted = [n for n in names if n in _COLUMNS or n.startswith("map_")]
+        lanes = _LANE_COLUMN in names and has_map_context(names)
+        wanted = [n for n in names if n in _COLUMNS or (lanes and n == _LANE_COLUMN)]
         options = pa.ipc.IpcReadOptions(included_fields=[names.index(n) for n in wanted])
         with dataset.location.filesystem.open_input_file(dataset.shard_path(info)) as fh:
             reader = pa.ipc.open_file(fh, options=options)
+            group: list[pa.RecordBatch] = []
+            rows = 0
             for b in range(reader.num_record_batches):
-                table = pa.Table.from_batches([reader.get_batch(b)])
-                counts.add(table, _contexts(table))
+                batch = reader.get_batch(b)
+                group.append(batch)
+                rows += batch.num_rows
+                if rows >= READ_ROWS or b == reader.num_record_batches - 1:
+                    _count_group(counts, pa.Table.from_batches(group), lanes)
+                    group, rows = [], 0
     return counts
+
+
+def _count_group(counts: DiagnosticCounts, table: pa.Table, lanes: bool) -> None:
+    counts.add(table, lane_batch(table) if lanes else None)
+
+
+def lane_batch(table: pa.Table | pa.RecordBatch) -> MapContextBatch:
+    """A :class:`MapContextBatch` with only the lane points of ``table`` (its other fields empty).
+
+    What :func:`nearest_lane_distances` reads, from the ``map_lane_xy`` column alone.
+    """
+    lane_off, lane_pt_off, lane_pts = nested_points(table.column(_LANE_COLUMN))
+    none = np.zeros(table.num_rows + 1, dtype=np.int64)
+    return MapContextBatch(
+        lane_points=lane_pts,
+        lane_point_offsets=lane_pt_off,
+        lane_offsets=lane_off,
+        lane_type=np.zeros(len(lane_pt_off) - 1, dtype=np.int8),
+        lane_is_intersection=np.zeros(len(lane_pt_off) - 1, dtype=bool),
+        lane_light=np.zeros(len(lane_pt_off) - 1, dtype=np.int8),
+        control_xy=np.zeros((0, 2, 2), dtype=np.float32),
+        control_kind=np.zeros(0, dtype=np.int8),
+        control_offsets=none,
+        polygon_points=np.zeros((0, 2), dtype=np.float32),
+        polygon_point_offsets=np.zeros(1, dtype=np.int64),
+        polygon_kind=np.zeros(0, dtype=np.int8),
+        polygon_offsets=none,
+    )
+
+
+def _scene_codes(column: pa.Array | pa.ChunkedArray) -> tuple[list[str], NDArray[np.int64]]:
+    """(the sorted distinct scene ids, each row's index into them)."""
+    values = [str(v) for v in column.to_pylist()]
+    names = sorted(set(values))
+    index = {name: k for k, name in enumerate(names)}
+    return names, np.fromiter((index[v] for v in values), dtype=np.int64, count=len(values))
 
 
 def dataset_findings(dataset: ShardDataset, thresholds: Thresholds | None = None) -> list[Finding]:

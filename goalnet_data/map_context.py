@@ -36,7 +36,7 @@ from goalnet_data.geometry.polygon import clip_polygons
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene.scene import Scene
-from goalnet_data.shards.tensors import bool_array, list_parts, numeric_array, string_array
+from goalnet_data.shards.tensors import bool_array, column_values, list_parts, numeric_array, string_array
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -503,21 +503,21 @@ def _array(values: NDArray[np.generic]) -> pa.Array:
 
 def _points(arr: pa.Array) -> F32:
     """fixed_size_list<float32, 2> array -> (P, 2) float32."""
-    out: F32 = arr.flatten().to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, 2)
+    out: F32 = column_values(arr.flatten()).astype(np.float32).reshape(-1, 2)
     return out
 
 
-def _nested_points(col: pa.Array | pa.ChunkedArray) -> tuple[IntArray, IntArray, F32]:
+def nested_points(col: pa.Array | pa.ChunkedArray) -> tuple[IntArray, IntArray, F32]:
     """list<list<point>> -> (row offsets (R + 1,), item offsets (I + 1,), points (P, 2))."""
     row_off, items = list_parts(col)
-    item_off = items.offsets.to_numpy().astype(np.int64)
+    item_off = column_values(items.offsets).astype(np.int64)
     pts = _points(items.values.slice(int(item_off[0]), int(item_off[-1] - item_off[0])))
     return row_off, item_off - item_off[0], pts
 
 
 def _flat(col: pa.Array | pa.ChunkedArray, dtype: type[np.generic]) -> NDArray[np.generic]:
     _, values = list_parts(col)
-    return np.asarray(values.to_numpy(zero_copy_only=False), dtype=dtype)
+    return np.asarray(column_values(values), dtype=dtype)
 
 
 def map_context_batch(table: pa.Table | pa.RecordBatch) -> MapContextBatch:
@@ -526,10 +526,10 @@ def map_context_batch(table: pa.Table | pa.RecordBatch) -> MapContextBatch:
     Raises:
         KeyError: the table has no map context columns (a shard from before schema 1.1).
     """
-    lane_off, lane_pt_off, lane_pts = _nested_points(table.column("map_lane_xy"))
-    poly_off, poly_pt_off, poly_pts = _nested_points(table.column("map_polygon_xy"))
+    lane_off, lane_pt_off, lane_pts = nested_points(table.column("map_lane_xy"))
+    poly_off, poly_pt_off, poly_pts = nested_points(table.column("map_polygon_xy"))
     ctl_off, ctl_values = list_parts(table.column("map_control_xy"))
-    ctl = ctl_values.flatten().flatten().to_numpy(zero_copy_only=False).astype(np.float32).reshape(-1, 2, 2)
+    ctl = column_values(ctl_values.flatten().flatten()).astype(np.float32).reshape(-1, 2, 2)
     return MapContextBatch(
         lane_points=lane_pts,
         lane_point_offsets=lane_pt_off,

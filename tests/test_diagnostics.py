@@ -185,3 +185,72 @@ def test_diagnose_tables_reads_the_map_context_of_every_moving_vehicle() -> None
     assert len(moving) and counts.map_rows == table.num_rows
     expect = [nearest_lane_m(map_context_from_table(table, int(i)).lane_xy) for i in moving.tolist()]
     assert [d for ds in counts.lane_distance_m.values() for d in ds] == expect
+
+
+# --- the fast paths against the slow references (tests/diagnostics_reference.py) ---------------------------------
+
+
+def _random_rows(rng: np.random.Generator, n: int) -> pa.Table:
+    """Rows with interleaved, unsorted and non-ASCII scene ids, every category, NaN speeds, nonzero offsets."""
+    base = _context_table()
+    picks = rng.integers(0, base.num_rows, n)
+    table = base.take(pa.array(picks))
+    names = ["z-scene", "a-scene", "ü-scène", "scene 10", "scene 9", ""]
+    scenes = [names[k] for k in rng.integers(0, len(names), n)]
+    speeds = rng.choice([0.0, 0.49, 0.5, 0.99, 1.0, 7.5, np.nan], n).astype(np.float32)
+    cats = rng.choice([c.value for c in AgentCategory], n).astype(np.int8)
+    goals = rng.choice([0, 0, 1, 3], n).astype(np.int32)
+    parked = rng.random(n) < 0.2
+    for name, values in (("scene_id", pa.array(scenes, pa.string())), ("speed_mps", pa.array(speeds)),
+                         ("category", pa.array(cats)), ("num_goals", pa.array(goals)), ("is_parked", pa.array(parked))):
+        table = table.set_column(table.column_names.index(name), name, values)
+    return table
+
+
+def _same_counts(a: DiagnosticCounts, b: DiagnosticCounts) -> None:
+    assert (a.rows, a.parked_flagged, a.map_rows) == (b.rows, b.parked_flagged, b.map_rows)
+    assert list(a.scenes) == list(b.scenes) and a.scenes == b.scenes  # insertion order too (ties in findings)
+    assert list(a.lane_distance_m) == list(b.lane_distance_m) and a.lane_distance_m == b.lane_distance_m
+    assert a.findings() == b.findings() and a.summary() == b.summary()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_counts_equal_the_per_scene_mask_reference(seed: int) -> None:
+    from diagnostics_reference import add_reference
+
+    from goalnet_data.diagnostics import lane_batch
+    from goalnet_data.map_context import map_context_batch
+
+    rng = np.random.default_rng(seed)
+    fast, slow, lanes_only = DiagnosticCounts(), DiagnosticCounts(), DiagnosticCounts()
+    for n in (0, 1, 37, 200):
+        table = _random_rows(rng, n).slice(min(n, 3))  # a slice: offsets must be honoured
+        fast.add(table, map_context_batch(table))
+        lanes_only.add(table, lane_batch(table))
+        add_reference(slow, table, True)
+    assert slow.rows > 200 and slow.lane_distance_m
+    _same_counts(fast, slow)
+    _same_counts(lanes_only, slow)
+    plain, plain_ref = DiagnosticCounts(), DiagnosticCounts()
+    t = _random_rows(rng, 50)
+    plain.add(t)
+    add_reference(plain_ref, t, False)
+    _same_counts(plain, plain_ref)
+
+
+def test_diagnose_dataset_equals_the_batch_by_batch_reference(tmp_path: Path) -> None:
+    from diagnostics_reference import diagnose_reference
+
+    from goalnet_data.pipeline.build import build_dataset
+    from goalnet_data.pipeline.config import PipelineConfig
+    from goalnet_data.shards.dataset import open_dataset
+    from goalnet_data.testing import ToySource
+
+    cfg = PipelineConfig()
+    cfg = dataclasses.replace(cfg, build=dataclasses.replace(cfg.build, record_batch_rows=7, shard_max_rows=40))
+    build_dataset(ToySource(num_scenes=3, num_agents=6, num_frames=24), tmp_path / "ds", cfg, workers=1)
+    ds = open_dataset(str(tmp_path / "ds"))
+    assert len(ds.shards) >= 2
+    fast, slow = diagnose_dataset(ds), diagnose_reference(ds)
+    assert slow.map_rows == slow.rows > 0
+    _same_counts(fast, slow)

@@ -75,6 +75,30 @@ def string_lists(values: list[list[str]]) -> pa.Array:
     return pa.ListArray.from_arrays(numeric_array(offsets, pa.int32()), string_array(flat))
 
 
+def column_values(array: pa.Array | pa.ChunkedArray) -> NDArray[np.generic]:
+    """A flat Arrow column -> 1-D numpy, equal to ``to_numpy(zero_copy_only=False)``.
+
+    Ints, floats and bools without nulls are read from their buffers (no copy for numbers): ``to_numpy`` imports
+    pandas on first use in a process (0.3-0.5 s). Anything else (nulls, strings, other types) goes through it.
+    """
+    arr = array.combine_chunks() if isinstance(array, pa.ChunkedArray) else array
+    if arr.null_count == 0:
+        n, start = len(arr), arr.offset
+        if arr.type == pa.bool_():
+            if n == 0:
+                return np.zeros(0, dtype=bool)
+            bits = np.frombuffer(arr.buffers()[1], dtype=np.uint8)
+            return np.unpackbits(bits, count=start + n, bitorder="little")[start:].astype(bool)
+        np_type = _NUMPY_OF.get(arr.type)
+        if np_type is not None:
+            if n == 0:
+                return np.zeros(0, dtype=np_type)
+            item = np.dtype(np_type).itemsize
+            out: NDArray[np.generic] = np.frombuffer(arr.buffers()[1], dtype=np_type, count=n, offset=start * item)
+            return out
+    return np.asarray(arr.to_numpy(zero_copy_only=False))
+
+
 def fixed_tensor(values: NDArray[np.generic], dtype: pa.DataType) -> pa.Array:
     """(R, *shape) numpy -> nested fixed-size list array of R rows."""
     arr = np.ascontiguousarray(values)
@@ -96,14 +120,14 @@ def to_numpy(array: pa.Array | pa.ChunkedArray, shape: tuple[int, ...]) -> NDArr
     flat = arr
     for _ in shape:
         flat = flat.flatten()
-    out: NDArray[np.generic] = flat.to_numpy(zero_copy_only=False).reshape((len(arr), *shape))
+    out: NDArray[np.generic] = column_values(flat).reshape((len(arr), *shape))
     return out
 
 
 def list_parts(array: pa.Array | pa.ChunkedArray) -> tuple[NDArray[np.int64], pa.Array]:
     """A list column -> ((R + 1,) offsets from 0, its values sliced to the rows)."""
     arr = array.combine_chunks() if isinstance(array, pa.ChunkedArray) else array
-    offsets = arr.offsets.to_numpy().astype(np.int64)
+    offsets = column_values(arr.offsets).astype(np.int64)
     inner = arr.values.slice(int(offsets[0]), int(offsets[-1] - offsets[0]))
     return offsets - offsets[0], inner
 
@@ -114,5 +138,5 @@ def ragged_to_numpy(
     """A ragged tensor column -> ((P, *shape) values, (R + 1,) offsets)."""
     offsets, inner = list_parts(array)
     if not shape:
-        return inner.to_numpy(zero_copy_only=False), offsets
+        return column_values(inner), offsets
     return to_numpy(inner, shape), offsets

@@ -65,6 +65,10 @@ def shard_path(location: DatasetLocation, shard: ShardInfo, index: int) -> str:
     return location.resolve(shard.path, where)
 
 
+READ_BACK_ROWS = 8192
+"""Rows of the read-back's few small columns counted together (whole record batches)."""
+
+
 def _sha256(location: DatasetLocation, path: str) -> str:
     h = hashlib.sha256()
     with location.filesystem.open_input_stream(path) as fh:
@@ -149,13 +153,20 @@ def _read_back(ds: ShardDataset, path: str, data: pa.Buffer | None) -> tuple[dic
         stats = BuildStats()
         rows = 0
         scenes: list[str] = []
+        group: list[pa.RecordBatch] = []
+        grouped = 0
         for b in range(reader.num_record_batches):
             batch = reader.get_batch(b)
             batch.validate(full=True)
             rows += batch.num_rows
-            stats.add_rows(batch)
-            scenes.extend(scene_runs(batch.column("scene_id").to_pylist()))
-        return stats.row_counters(), reader.num_record_batches, rows, scenes
+            group.append(batch)
+            grouped += batch.num_rows
+            if grouped >= READ_BACK_ROWS or b == reader.num_record_batches - 1:  # counters are additive
+                table = pa.Table.from_batches(group)
+                stats.add_rows(table)
+                scenes.extend(scene_runs(table.column("scene_id").to_pylist()))
+                group, grouped = [], 0
+        return stats.row_counters(), reader.num_record_batches, rows, scene_runs(scenes)
 
 
 def check_schema(schema: pa.Schema, manifest: Manifest, path: str) -> None:

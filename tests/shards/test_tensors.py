@@ -91,10 +91,36 @@ def test_building_rows_does_not_import_pandas() -> None:
         "import sys; import numpy as np, pyarrow as pa;"
         "from goalnet_data.shards.tensors import bool_array, numeric_array, string_lists, ragged_tensor;"
         "bool_array(np.ones(3, bool)); numeric_array(np.zeros(3), pa.float32()); string_lists([['a']]);"
-        "ragged_tensor(np.zeros((2, 2), np.float32), np.array([0, 2]), pa.float32());"
+        "r = ragged_tensor(np.zeros((2, 2), np.float32), np.array([0, 2]), pa.float32());"
+        "from goalnet_data.shards.tensors import column_values, ragged_to_numpy;"  # and reading them back
+        "column_values(bool_array(np.ones(3, bool)).slice(1)); ragged_to_numpy(r, (2,));"
         "print('pandas' in sys.modules)"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120
     )
     assert out.stdout.strip() == "False"
+
+
+def test_column_values_equals_to_numpy_on_random_sliced_chunked_and_null_columns() -> None:
+    from goalnet_data.shards.tensors import column_values
+
+    rng = np.random.default_rng(5)
+    for dtype in (pa.int8(), pa.int16(), pa.int32(), pa.int64(), pa.uint8(), pa.float32(), pa.float64(), pa.bool_()):
+        for n in (0, 1, 9, 130):
+            if dtype == pa.bool_():
+                values = pa.array(rng.random(n) < 0.5)
+            else:
+                raw = rng.normal(0, 50, n) if pa.types.is_floating(dtype) else rng.integers(0, 100, n)
+                values = pa.array(raw).cast(dtype)
+            cases = [values, values.slice(min(3, n)), values.slice(min(n, 1), max(n - 5, 0))]
+            cases.append(pa.chunked_array([values.slice(0, n // 2), values.slice(n // 2)], type=dtype))
+            cases.append(pa.chunked_array([], type=dtype))
+            for arr in cases:
+                got, want = column_values(arr), np.asarray(arr.to_numpy(zero_copy_only=False))
+                assert got.dtype == want.dtype and got.tolist() == want.tolist(), (dtype, n)
+    floats = np.array([np.nan, -0.0, np.inf, 1.5], np.float32)  # bit patterns, not just values
+    assert column_values(pa.array(floats)).view(np.uint32).tolist() == floats.view(np.uint32).tolist()
+    with_null = pa.array([1.0, None, 3.0], pa.float32())  # nulls and strings: through to_numpy
+    assert np.isnan(column_values(with_null)[1]) and column_values(with_null)[2] == 3.0
+    assert column_values(pa.array(["a", "b"])).tolist() == ["a", "b"]
