@@ -30,6 +30,10 @@ _BATCH = 8192
 """Annotations held as Python objects before they are packed into arrays (about 4 MB)."""
 
 
+_NUMBERS = frozenset((float, int))
+"""The JSON value types a coordinate may have (``type(v) in _NUMBERS``: a bool is not a number here)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class AnnotationTable:
     """All ``sample_annotation`` records, struct-of-arrays, in file order. M annotations.
@@ -198,7 +202,7 @@ def _load_annotations_pass(
                 or not tok
                 or not isinstance(prev, str)
                 or not isinstance(nxt, str)
-                or not all(type(g) in (float, int) for g in geom)
+                or not _NUMBERS.issuperset(map(type, geom))  # not bool (array("d") would take it), str, None
             ):
                 raise TypeError
         except (KeyError, TypeError, ValueError):

@@ -6,6 +6,9 @@ a Python dict per record (several GB). :func:`iter_json_list` instead reads the 
 so memory holds one chunk, the records not yet consumed and what the caller keeps. Callers keep only
 the fields they need in compact arrays (see :mod:`goalnet_data.sources.nuscenes.tables`).
 
+Records are decoded a chunk at a time where they can be (:func:`_decode_many`: one ``json.loads`` over the
+whole records in the buffer, the same decoder, so the same values), else one by one.
+
 Chunk boundaries: the buffer is topped up so that at least ``chunk_chars`` characters lie ahead of
 the decode position (unless the file has ended). A record that still fails to decode is taken to run
 past the buffer when the error lies at the buffer's end (or is an unterminated string); then the
@@ -31,6 +34,8 @@ DEFAULT_CHUNK_CHARS = 1 << 20
 """Characters read per chunk (1 Mi; about 1-4 MiB of memory)."""
 
 _WHITESPACE = " \t\n\r"
+_SLOW_AFTER_MISS = 1024
+"""Records decoded one by one after :func:`_decode_many` missed (bounds the cost of repeated misses)."""
 _TAIL_SLACK = 8
 """A decode error this close to the buffer end can be a record cut by the chunk boundary."""
 
@@ -113,6 +118,7 @@ def iter_json_list(path: str | Path, chunk_chars: int = DEFAULT_CHUNK_CHARS) -> 
             raise SourceFormatError(str(path), "-", "-", f"expected a JSON list, found {what} at offset {buf.base}")
         buf.pos += 1
         index = 0
+        slow_until = 0  # records before this index are decoded one at a time (after a bulk miss)
         while True:
             nxt = buf.peek()
             if nxt == "]":
@@ -123,6 +129,13 @@ def iter_json_list(path: str | Path, chunk_chars: int = DEFAULT_CHUNK_CHARS) -> 
                     raise _malformed(path, index, buf.base + buf.pos, f"expected ',' or ']', found {nxt!r}")
                 buf.pos += 1
                 buf.skip_whitespace()
+            if index >= slow_until:
+                values = _decode_many(buf)
+                if values is not None:
+                    index += len(values)
+                    yield from values
+                    continue
+                slow_until = index + _SLOW_AFTER_MISS
             value = _decode_one(decoder, buf, path, index)
             index += 1
             yield value
@@ -133,6 +146,37 @@ def iter_json_list(path: str | Path, chunk_chars: int = DEFAULT_CHUNK_CHARS) -> 
         raise SourceFormatError(str(path), "-", "-", f"not UTF-8: {exc.reason}") from exc
     finally:
         buf.close()
+
+
+def _decode_many(buf: _Buffer) -> list[Any] | None:
+    """Decode the whole records that lie in the next chunk with one ``json.loads``, or None (then one by one).
+
+    The text from ``pos`` (the start of a record) to the last ``}`` in the buffer that is followed by ``,`` or
+    ``]`` is decoded as ``"[" + text + "]"``. That succeeds only when the ``}`` closes a top-level record: a cut
+    inside a string leaves the added ``]`` in an unterminated string, a cut inside a nested value leaves a
+    container open. The records are then exactly those the one-by-one decoder returns (the same decoder), and
+    ``pos`` moves to the separator after them. Anything else (malformed or too deep JSON, no such ``}``, records
+    longer than a chunk) returns None, and :func:`_decode_one` decodes and reports as it always did.
+    """
+    buf.fill(buf.chunk_chars)
+    text, start = buf.text, buf.pos
+    cut = text.rfind("}", start)
+    if cut < 0:
+        return None
+    after = cut + 1
+    n = len(text)
+    while after < n and text[after] in _WHITESPACE:
+        after += 1
+    if after >= n or text[after] not in ",]":
+        return None
+    try:
+        values = json.loads("[" + text[start : cut + 1] + "]")
+    except (json.JSONDecodeError, RecursionError):
+        return None
+    if not isinstance(values, list) or not values:
+        return None
+    buf.pos = after
+    return values
 
 
 def _decode_one(decoder: json.JSONDecoder, buf: _Buffer, path: Path, index: int) -> Any:

@@ -174,3 +174,98 @@ def test_exact_link_pass_equals_the_hashed_pass(tmp_path: Path) -> None:
     for links in ("hash", "exact"):
         with pytest.raises(SourceFormatError, match="field next: dangling token 'feed'"):
             _load_annotations_pass(*args, links)
+
+
+# --- bulk decoding (one json.loads per chunk) against the one-record-at-a-time decoder (the oracle) ---------------
+
+
+def _one_by_one(path: Path, chunk: int) -> list[object]:
+    """iter_json_list with the bulk path switched off: every record through raw_decode (the old reader)."""
+    from unittest import mock
+
+    from goalnet_data.sources.nuscenes import jsonstream
+
+    with mock.patch.object(jsonstream, "_decode_many", lambda buf: None):
+        return list(iter_json_list(path, chunk))
+
+
+def _error(path: Path, chunk: int, bulk: bool) -> tuple[str, str, str]:
+    from unittest import mock
+
+    from goalnet_data.sources.nuscenes import jsonstream
+
+    with pytest.raises(SourceFormatError) as info:
+        if bulk:
+            list(iter_json_list(path, chunk))
+        else:
+            with mock.patch.object(jsonstream, "_decode_many", lambda buf: None):
+                list(iter_json_list(path, chunk))
+    return info.value.path, info.value.record, info.value.problem
+
+
+ADVERSARIAL = [  # "}" followed by "," or "]" inside strings and nested values, where a cut would land
+    {"token": "a},{", "s": "}, ", "t": "}]", "u": '"}, {"x": 1'},
+    {"nested": {"deep": [{"k": "}"}, {"k": 2}], "e": {}}, "list": [{}, {}, []]},
+    [{"a": 1}, {"b": "},"}],
+    {"esc": 'q\\"},"', "uni": "\u00e9}\u4e2d,"},
+    "}, {",
+    12345678901234567890,
+    {"n": 1e-7, "m": -0.0, "big": 1.7976931348623157e308},
+    {},
+    [],
+]
+
+
+@pytest.mark.parametrize("indent", [None, 2])
+@pytest.mark.parametrize("chunk", [1, 3, 17, 64, 500, 1 << 20])
+def test_bulk_decoding_equals_one_by_one_on_adversarial_records(tmp_path: Path, chunk: int, indent: int | None) -> None:
+    rng = np.random.default_rng(chunk)
+    records = [ADVERSARIAL[k] for k in rng.integers(0, len(ADVERSARIAL), 300)] + RECORDS
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(records, indent=indent, ensure_ascii=False), encoding="utf-8")
+    got = list(iter_json_list(path, chunk))
+    assert got == _one_by_one(path, chunk) == records
+
+
+def test_bulk_decoding_is_used_and_bounded_by_the_chunk(tmp_path: Path) -> None:
+    from goalnet_data.sources.nuscenes import jsonstream
+
+    path = tmp_path / "t.json"
+    records = [{"token": f"{i:032x}", "v": [i, i / 3]} for i in range(3000)]
+    path.write_text(json.dumps(records, indent=1))
+    sizes: list[int] = []
+    real = jsonstream._decode_many
+
+    def spy(buf: object) -> list[object] | None:
+        out = real(buf)  # type: ignore[arg-type]
+        sizes.append(len(out) if out is not None else 0)
+        return out
+
+    from unittest import mock
+
+    with mock.patch.object(jsonstream, "_decode_many", spy):
+        assert list(iter_json_list(path, 4096)) == records
+    per_record = len(json.dumps(records[0], indent=1))
+    assert sum(sizes) == len(records) and max(sizes) > 10  # decoded in bulk...
+    assert max(sizes) <= 2 * 4096 // per_record + 2  # ... a chunk's worth at a time (memory stays bounded)
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        '[{"a": 1}, {"a": 2}, {"a": }, {"a": 4}]',
+        '[{"a": 1}, {"a": 2} {"a": 3}]',
+        '[{"a": 1}, {"a": 2},, {"a": 3}]',
+        '[{"a": 1}, {"a": "x}, {"b": 2}]',
+        '[{"a": 1}, {"a": 2}, {"a": 3}] x',
+        '[{"a": 1}, {"a": 2}, {"a": 3}',
+        '[{"a": 1}, {"a": 2}, {"a": [1, 2}, {"a": 3}]',
+        '[{"a": 1}, {"a": 2}, {"a": NaN}, {"a": tru}]',
+        "[" + ", ".join(['{"a": 1}'] * 50) + ', {"a": ' + "[" * 5000 + "]" * 5000 + "}]",
+    ],
+)
+@pytest.mark.parametrize("chunk", [1, 5, 40, 1 << 20])
+def test_malformed_json_fails_with_the_same_one_line_error_as_one_by_one(tmp_path: Path, text: str, chunk: int) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    assert _error(path, chunk, bulk=True) == _error(path, chunk, bulk=False)
