@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from goalnet_data.errors import PhysicalValueError
 from goalnet_data.limits import DEFAULT_LIMITS, InputLimits
+from goalnet_data.shards.tensors import column_values
 
 INF_ALLOWED = frozenset({"goal_max_cross_track_m"})
 """Float columns where the schema gives ``+inf`` a meaning."""
@@ -55,7 +56,7 @@ def _first_nonfinite(array: pa.Array | pa.ChunkedArray, inf_allowed: bool) -> tu
     chunks = array.chunks if isinstance(array, pa.ChunkedArray) else [array]
     row0 = 0
     for chunk in chunks:
-        v = np.asarray(_leaves(chunk).to_numpy(zero_copy_only=False))
+        v = column_values(_leaves(chunk))
         ok = np.isfinite(v)
         if inf_allowed:
             ok |= v == np.inf
@@ -100,12 +101,12 @@ def check_rows(table: pa.Table, limits: InputLimits = DEFAULT_LIMITS) -> None:
 
 def _leaf_values(table: pa.Table, name: str) -> NDArray[np.generic]:
     """A fixed-size tensor column's leaf values, all rows in order."""
-    parts = [np.asarray(_leaves(c).to_numpy(zero_copy_only=False)) for c in table.column(name).chunks]
+    parts = [column_values(_leaves(c)) for c in table.column(name).chunks]
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def _column(table: pa.Table, name: str) -> NDArray[np.float64]:
-    return np.asarray(table.column(name).to_numpy(), dtype=np.float64)
+    return np.asarray(column_values(table.column(name)), dtype=np.float64)
 
 
 def _range(

@@ -13,11 +13,19 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from goalnet_data.shards.tensors import bool_array, numeric_array
+
 MIN_EVAL_DISPLACEMENT_M = 1.0
 """App. B.1: evaluation drops actors that move less than 1 m over the 6 s horizon."""
 
 SELECTION_COLUMNS = ("has_full_future", "is_parked", "label_valid", "future_displacement_m")
 """The columns :func:`selection_mask` reads."""
+
+
+_FALSE = bool_array(np.zeros(1, dtype=bool))[0]
+_MIN_DISPLACEMENT = numeric_array(np.array([MIN_EVAL_DISPLACEMENT_M]), pa.float64())[0]
+"""``pa.scalar(False)`` and ``pa.scalar(MIN_EVAL_DISPLACEMENT_M)``, built from buffers: ``pa.scalar`` (which
+``pc`` calls on a Python value) imports pandas on first use in a process (0.3-0.5 s of every build)."""
 
 
 class Selection(enum.Enum):
@@ -31,13 +39,13 @@ class Selection(enum.Enum):
 def selection_mask(table: pa.Table | pa.RecordBatch, selection: Selection) -> pa.Array:
     """Boolean mask (no nulls) of the rows a selection keeps."""
     if selection is Selection.ALL:
-        return pa.array(np.ones(table.num_rows, dtype=bool))
+        return bool_array(np.ones(table.num_rows, dtype=bool))
     keep = pc.and_(
         pc.and_(table.column("has_full_future"), pc.invert(table.column("is_parked"))), table.column("label_valid")
     )
     if selection is Selection.EVAL:
-        keep = pc.and_(keep, pc.greater_equal(table.column("future_displacement_m"), MIN_EVAL_DISPLACEMENT_M))
-    out: pa.Array = pc.fill_null(keep, False)
+        keep = pc.and_(keep, pc.greater_equal(table.column("future_displacement_m"), _MIN_DISPLACEMENT))
+    out: pa.Array = pc.fill_null(keep, _FALSE)
     if isinstance(out, pa.ChunkedArray):
         out = out.combine_chunks()
     return out
