@@ -36,7 +36,14 @@ from goalnet_data.geometry.polygon import clip_polygons
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene.scene import Scene
-from goalnet_data.shards.tensors import bool_array, column_values, list_parts, numeric_array, string_array
+from goalnet_data.shards.tensors import (
+    bool_array,
+    column_values,
+    encode_strings,
+    list_parts,
+    numeric_array,
+    take_strings,
+)
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -253,6 +260,23 @@ def _to_actor(points: Array, pose: Array) -> Array:
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
 
+_NEAR_SLACK_M = 1.0
+"""Margin of :func:`_near_boxes`' coarse test: far above the rounding of the exact per-row test it precedes."""
+
+
+def _near_boxes(bbox: Array, pose: Array, reach_m: float) -> IntArray:
+    """(ascending) indices of the boxes ``[x0, y0, x1, y1]`` within ``reach_m`` (+ slack) of the poses' bounding box.
+
+    A box farther than that from the box around all poses is farther than ``reach_m`` from each pose, so the exact
+    per-row test drops it anyway: this only saves that test the rows x boxes work of the far ones.
+    """
+    lo, hi = np.fmin.reduce(pose[:, :2], axis=0), np.fmax.reduce(pose[:, :2], axis=0)  # NaN rows: dropped per row
+    dx = np.maximum(np.maximum(bbox[:, 0] - hi[0], lo[0] - bbox[:, 2]), 0.0)
+    dy = np.maximum(np.maximum(bbox[:, 1] - hi[1], lo[1] - bbox[:, 3]), 0.0)
+    out: IntArray = np.flatnonzero(np.hypot(dx, dy) <= reach_m + _NEAR_SLACK_M)
+    return out
+
+
 class MapContextBuilder:
     """A scene's map prepared once (resampled lanes, control segments); :meth:`columns` fills shard rows."""
 
@@ -266,6 +290,7 @@ class MapContextBuilder:
         self.points, self.offsets = _resample_lanes(lanes, cfg.lane_spacing_m, cfg.lane_tolerance_m)
         # lane bounding boxes of the resampled points (they lie on the centerline, so within its bbox)
         self.lane_bbox = lanes.bbox
+        self._id_bytes, self._id_offsets = encode_strings(lanes.lane_ids)
         self.control_world, self.control_kind = _controls(scene.stop_lines, scene.traffic_lights)
         self.polygons = [(p, PolygonKind.CROSSWALK.value) for p in scene.crosswalks]
         self.polygons += [(p, PolygonKind.DRIVABLE_AREA.value) for p in scene.drivable_areas]
@@ -306,10 +331,12 @@ class MapContextBuilder:
     def _lane_columns(self, pose: Array, ts: NDArray[np.int64]) -> dict[str, pa.Array]:
         lanes, n_rows = self.lanes, len(pose)
         if len(lanes) and n_rows:
-            bb = self.lane_bbox
+            near = _near_boxes(self.lane_bbox, pose, self.reach_m)  # ascending: the pairs stay row-major
+            bb = self.lane_bbox[near]
             dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
             dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)
-            row, lane = np.nonzero(dx * dx + dy * dy <= self.reach_m**2)  # (R,) candidate (row, lane) pairs
+            row, sub = np.nonzero(dx * dx + dy * dy <= self.reach_m**2)  # (R,) candidate (row, lane) pairs
+            lane = near[sub]
         else:
             row = lane = np.zeros(0, np.int64)
         n_seg = self.offsets[lane + 1] - self.offsets[lane] - 1  # segments per pair
@@ -348,7 +375,7 @@ class MapContextBuilder:
         for t in np.unique(ts[piece_row]).tolist() if n_pieces and self.lights else []:
             sel = ts[piece_row] == t
             light[sel] = self.lane_lights(int(t))[piece_lane[sel]]
-        ids = string_array([lanes.lane_ids[i] for i in piece_lane.tolist()])
+        ids = take_strings(self._id_bytes, self._id_offsets, piece_lane)
         lane_xy = pa.ListArray.from_arrays(
             _array(pt_offsets.astype(np.int32)),
             pa.FixedSizeListArray.from_arrays(_array(_quantize(pts, self.config.quantum_m).reshape(-1)), 2),

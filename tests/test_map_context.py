@@ -324,3 +324,60 @@ def test_scenes_of_one_map_reuse_its_prepared_lanes_and_stop_lines() -> None:
     assert c1.control_xy[1, 0, 0] > 0 > c2.control_xy[1, 0, 0]
     assert dict(zip(c1.lane_ids, c1.lane_light.tolist(), strict=True))["a"] == LightState.RED.value
     assert dict(zip(c2.lane_ids, c2.lane_light.tolist(), strict=True))["a"] == LightState.GREEN.value
+
+
+def _ipc_bytes(cols: dict[str, pa.Array]) -> bytes:
+    table = pa.table(cols)
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as w:
+        w.write_table(table)
+    return bytes(sink.getvalue().to_pybytes())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lane_columns_equal_the_unfiltered_reference_byte_for_byte(seed: int) -> None:
+    """The block prefilter and gathered lane ids against ``_lane_columns`` as it was (tests/map_context_reference)."""
+    from map_context_reference import lane_columns_reference
+
+    rng = np.random.default_rng(seed)
+    scene = toy_scene(4, 3, num_agents=4, num_frames=6, seed=seed)
+    name = {lid: f"{lid}-ü{'x' * (i % 7)}" for i, lid in enumerate(scene.lanes.lane_ids)}  # non-ASCII, varied lengths
+    scene = dataclasses.replace(
+        scene, lanes=LaneGraph.from_specs([LaneSpec(name[lid], scene.lanes.centerline(i))
+                                           for i, lid in enumerate(scene.lanes.lane_ids)]),
+        traffic_lights=tuple(dataclasses.replace(g, lane_ids=tuple(name[i] for i in g.lane_ids))
+                             for g in scene.traffic_lights))  # fmt: skip
+    assert scene.traffic_lights
+    builder = MapContextBuilder(scene, CFG)
+    bb = scene.lanes.bbox
+    lo, hi = bb[:, :2].min(axis=0), bb[:, 2:].max(axis=0)
+    n = 97
+    poses = np.column_stack([rng.uniform(lo[0] - 80, hi[0] + 80, n), rng.uniform(lo[1] - 80, hi[1] + 80, n),
+                             rng.uniform(-math.pi, math.pi, n)])  # fmt: skip
+    reach = builder.reach_m
+    poses[:4, :2] = [[bb[0, 2] + reach, bb[0, 1]], [bb[0, 0] - reach, bb[0, 3]], [lo[0] - 500, lo[1]],
+                     [hi[0], hi[1] + reach + 1e-9]]  # exactly at / just past the reach of a lane box; far away
+    poses[5] = poses[6]  # a repeated pose
+    ts = rng.integers(0, 10**6, n)
+    for pick in (np.arange(n), np.arange(1), np.array([2]), np.arange(0), rng.permutation(n)[:40]):
+        p, t = poses[pick], ts[pick]
+        got, want = builder._lane_columns(p, t), lane_columns_reference(builder, p, t)
+        assert list(got) == list(want)
+        assert _ipc_bytes(got) == _ipc_bytes(want)
+    with_nan = poses[:10].copy()
+    with_nan[3] = np.nan  # a non-finite row drops out of its own window only
+    got, want = builder._lane_columns(with_nan, ts[:10]), lane_columns_reference(builder, with_nan, ts[:10])
+    assert _ipc_bytes(got) == _ipc_bytes(want)
+    assert len(got["map_lane_ids"][0]) > 0 or len(got["map_lane_ids"][1]) > 0
+
+
+def test_take_strings_equals_string_array() -> None:
+    from goalnet_data.shards.tensors import encode_strings, string_array, take_strings
+
+    words = ["", "a", "ü-é", "中文", "x" * 300, "a"]
+    data, off = encode_strings(words)
+    for index in ([], [0], [1, 1, 4, 0, 3, 5, 2], list(range(len(words)))[::-1]):
+        got, want = take_strings(data, off, np.array(index, dtype=np.int64)), string_array([words[i] for i in index])
+        assert got.equals(want) and [b.to_pybytes() if b else None for b in got.buffers()] == [
+            b.to_pybytes() if b else None for b in want.buffers()
+        ]

@@ -7,6 +7,8 @@ installed (0.3-0.5 s per process) and checks each value. The arrays are equal to
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
@@ -63,6 +65,33 @@ def string_array(values: list[str]) -> pa.Array:
     data = b"".join(encoded)
     return pa.Array.from_buffers(
         pa.string(), len(encoded), [None, pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(data)]
+    )
+
+
+def encode_strings(values: Sequence[str]) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
+    """Python strings -> (their UTF-8 bytes concatenated, (N + 1,) offsets): a table for :func:`take_strings`."""
+    encoded = [v.encode("utf-8") for v in values]
+    offsets = np.zeros(len(encoded) + 1, dtype=np.int64)
+    np.cumsum([len(e) for e in encoded], out=offsets[1:])
+    return np.frombuffer(b"".join(encoded), dtype=np.uint8), offsets
+
+
+def take_strings(data: NDArray[np.uint8], offsets: NDArray[np.int64], index: NDArray[np.integer]) -> pa.Array:
+    """``string_array([strings[i] for i in index])`` from :func:`encode_strings`' table, without a Python loop.
+
+    The same buffers as :func:`string_array` (so the same bytes in a shard).
+    """
+    index = np.asarray(index, dtype=np.int64)
+    lengths = offsets[index + 1] - offsets[index]
+    out_off = np.zeros(len(index) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=out_off[1:])
+    if out_off[-1] > _MAX_UTF8:
+        raise ValueError(f"string_array: {out_off[-1]} bytes of text do not fit one string array")
+    total = int(out_off[-1])
+    pos = np.arange(total, dtype=np.int64) + np.repeat(offsets[index] - out_off[:-1], lengths)
+    picked = np.ascontiguousarray(data[pos])
+    return pa.Array.from_buffers(
+        pa.string(), len(index), [None, pa.py_buffer(out_off.astype(np.int32)), pa.py_buffer(picked.tobytes())]
     )
 
 
