@@ -416,10 +416,12 @@ class MapContextBuilder:
         if self.polygons and n_rows:
             # Sutherland-Hodgman output lies in the polygon's convex hull (so its bounding box) and in the window
             # (within reach_m of the pose): a polygon whose box is farther than reach_m clips to nothing
-            bb = self.polygon_bbox
+            near = _near_boxes(self.polygon_bbox, pose, self.reach_m)  # ascending: the pairs keep their order
+            bb = self.polygon_bbox[near]
             dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
             dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)
-            row, poly = np.nonzero(dx * dx + dy * dy <= self.reach_m**2)  # row-major: rows, then scene order
+            row, sub = np.nonzero(dx * dx + dy * dy <= self.reach_m**2)  # row-major: rows, then scene order
+            poly = near[sub]
         else:
             row = poly = np.zeros(0, np.int64)
         sizes = self.polygon_offsets[poly + 1] - self.polygon_offsets[poly]

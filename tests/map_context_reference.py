@@ -37,6 +37,8 @@ from typing import Any  # noqa: E402
 
 import pyarrow as pa  # noqa: E402
 
+import goalnet_data.map_context as mc  # noqa: E402
+from goalnet_data.geometry.polygon import clip_polygons  # noqa: E402
 from goalnet_data.map_context import _MIN_PIECE_M, _array, _quantize, _to_actor, clip_segments  # noqa: E402
 from goalnet_data.shards.tensors import string_array  # noqa: E402
 
@@ -100,4 +102,50 @@ def lane_columns_reference(self: Any, pose: Array, ts: Any) -> dict[str, pa.Arra
         "map_lane_type": pa.ListArray.from_arrays(ro, _array(lanes.lane_type[piece_lane].astype(np.int8))),
         "map_lane_is_intersection": pa.ListArray.from_arrays(ro, _array(known[piece_lane])),
         "map_lane_light": pa.ListArray.from_arrays(ro, _array(light)),
+    }
+
+
+def polygon_columns_reference(self: Any, pose: Array) -> dict[str, pa.Array]:
+    """``MapContextBuilder._polygon_columns`` before the block prefilter (the oracle)."""
+    n_rows = len(pose)
+    if self.polygons and n_rows:
+        # Sutherland-Hodgman output lies in the polygon's convex hull (so its bounding box) and in the window
+        # (within reach_m of the pose): a polygon whose box is farther than reach_m clips to nothing
+        bb = self.polygon_bbox
+        dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
+        dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)
+        row, poly = np.nonzero(dx * dx + dy * dy <= self.reach_m**2)  # row-major: rows, then scene order
+    else:
+        row = poly = np.zeros(0, np.int64)
+    sizes = self.polygon_offsets[poly + 1] - self.polygon_offsets[poly]
+    # (row, polygon) pairs in chunks of about mc.CLIP_CHUNK_VERTICES vertices: the clip's temporaries grow with
+    # rows x vertices (a large polygon near many rows), the results do not depend on the chunking
+    ends = np.cumsum(sizes)
+    parts: list[tuple[Array, Array]] = []
+    start = 0
+    while start < len(row):
+        base = int(ends[start - 1]) if start else 0
+        stop = max(start + 1, int(np.searchsorted(ends, base + mc.CLIP_CHUNK_VERTICES, side="right")))
+        r, p, n = row[start:stop], poly[start:stop], sizes[start:stop]
+        pair = np.repeat(np.arange(len(r)), n)
+        vert = np.arange(len(pair)) - np.repeat(np.cumsum(n) - n, n) + self.polygon_offsets[p[pair]]
+        local = _to_actor(self.polygon_points[vert], pose[r[pair]])
+        v, off = clip_polygons(local, np.concatenate([[0], np.cumsum(n)]).astype(np.int64), self.box)
+        parts.append((v, np.diff(off)))
+        start = stop
+    verts = np.concatenate([v for v, _ in parts]) if parts else np.zeros((0, 2))
+    counts_per_pair = np.concatenate([c for _, c in parts]) if parts else np.zeros(0, np.int64)
+    keep = counts_per_pair >= 3
+    verts = verts[np.repeat(keep, counts_per_pair)]
+    vert_counts = counts_per_pair[keep]
+    kinds = self.polygon_kind[poly[keep]]
+    counts = np.bincount(row[keep], minlength=n_rows)
+    inner = pa.ListArray.from_arrays(
+        _array(np.concatenate([[0], np.cumsum(vert_counts)]).astype(np.int32)),
+        pa.FixedSizeListArray.from_arrays(_array(_quantize(verts, self.config.quantum_m).reshape(-1)), 2),
+    )
+    ro = _array(np.concatenate([[0], np.cumsum(counts)]).astype(np.int32))
+    return {
+        "map_polygon_xy": pa.ListArray.from_arrays(ro, inner),
+        "map_polygon_kind": pa.ListArray.from_arrays(ro, _array(kinds.astype(np.int8))),
     }

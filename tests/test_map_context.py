@@ -337,7 +337,7 @@ def _ipc_bytes(cols: dict[str, pa.Array]) -> bytes:
 @pytest.mark.parametrize("seed", range(4))
 def test_lane_columns_equal_the_unfiltered_reference_byte_for_byte(seed: int) -> None:
     """The block prefilter and gathered lane ids against ``_lane_columns`` as it was (tests/map_context_reference)."""
-    from map_context_reference import lane_columns_reference
+    from map_context_reference import lane_columns_reference, polygon_columns_reference
 
     rng = np.random.default_rng(seed)
     scene = toy_scene(4, 3, num_agents=4, num_frames=6, seed=seed)
@@ -347,10 +347,15 @@ def test_lane_columns_equal_the_unfiltered_reference_byte_for_byte(seed: int) ->
                                            for i, lid in enumerate(scene.lanes.lane_ids)]),
         traffic_lights=tuple(dataclasses.replace(g, lane_ids=tuple(name[i] for i in g.lane_ids))
                              for g in scene.traffic_lights))  # fmt: skip
-    assert scene.traffic_lights
-    builder = MapContextBuilder(scene, CFG)
     bb = scene.lanes.bbox
     lo, hi = bb[:, :2].min(axis=0), bb[:, 2:].max(axis=0)
+    star = np.array([[0, 0], [6, 1], [9, 9], [1, 5], [-7, 8], [-3, 0], [-8, -6]], float)  # concave
+    polys = [star * rng.uniform(0.5, 3) + rng.uniform(lo, hi) for _ in range(25)]
+    huge = np.array([[lo[0] - 100, lo[1] - 100], [hi[0] + 100, lo[1] - 100], [hi[0] + 100, hi[1] + 100],
+                     [lo[0] - 100, hi[1] + 100]])  # fmt: skip
+    scene = dataclasses.replace(scene, crosswalks=tuple(polys[:10]), drivable_areas=(*polys[10:], huge))
+    assert scene.traffic_lights
+    builder = MapContextBuilder(scene, CFG)
     n = 97
     poses = np.column_stack([rng.uniform(lo[0] - 80, hi[0] + 80, n), rng.uniform(lo[1] - 80, hi[1] + 80, n),
                              rng.uniform(-math.pi, math.pi, n)])  # fmt: skip
@@ -364,6 +369,7 @@ def test_lane_columns_equal_the_unfiltered_reference_byte_for_byte(seed: int) ->
         got, want = builder._lane_columns(p, t), lane_columns_reference(builder, p, t)
         assert list(got) == list(want)
         assert _ipc_bytes(got) == _ipc_bytes(want)
+        assert _ipc_bytes(builder._polygon_columns(p)) == _ipc_bytes(polygon_columns_reference(builder, p))
     with_nan = poses[:10].copy()
     with_nan[3] = np.nan  # a non-finite row drops out of its own window only
     got, want = builder._lane_columns(with_nan, ts[:10]), lane_columns_reference(builder, with_nan, ts[:10])
