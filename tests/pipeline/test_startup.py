@@ -1,4 +1,4 @@
-"""Start-up: the command line's parser loads neither the progress bar library nor pandas / torch."""
+"""Start-up: the command line's parser loads neither the progress bar library, pandas, torch nor the world generator."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_building_the_parser_imports_no_heavy_optional_module() -> None:
     code = (
         "import sys, json; import goalnet_data.cli as c; c.build_parser();"
-        "print(json.dumps(sorted(m for m in ('tqdm', 'pandas', 'torch') if m in sys.modules)))"
+        "print(json.dumps(sorted(m for m in ('tqdm', 'pandas', 'torch', 'goalnet_data.sources.synthetic.world')"
+        " if m in sys.modules)))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120

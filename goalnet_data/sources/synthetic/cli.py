@@ -18,12 +18,14 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from goalnet_data.errors import GoalnetError
 from goalnet_data.pipeline.progress import progress_bar
 from goalnet_data.sources.synthetic.network import MAP_NAME_OF_STYLE, CityStyle
-from goalnet_data.sources.synthetic.world import WorldConfig
+
+if TYPE_CHECKING:  # the world generator is imported when synth runs, not by every command's start-up
+    from goalnet_data.sources.synthetic.world import WorldConfig
 
 logger = logging.getLogger(__name__)
 
@@ -98,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     if args.format == "mcap" and args.mcap_variant not in MCAP_VARIANTS:
         return _fail(f"unknown MCAP variant {args.mcap_variant!r} (choose {' or '.join(MCAP_VARIANTS)})")
     from goalnet_data.sources.synthetic.nuscenes_writer import write_nuscenes
+    from goalnet_data.sources.synthetic.world import WorldConfig
 
     config = WorldConfig(style=styles[args.city], num_scenes=scenes, seed=seed)
     started = time.perf_counter()
