@@ -195,6 +195,10 @@ class _PointBudget:
         check_at_most(self.points, lim.max_map_points, self.path, token, "arcline_path_3", "total centerline points")
 
 
+_NUMBER_TYPES = (float, int)
+"""JSON number types (``type(v) in``: a bool is not a coordinate)."""
+
+
 class _MapParser:
     def __init__(self, path: Path, data: Any, limits: InputLimits = DEFAULT_LIMITS) -> None:
         self.path = path
@@ -223,14 +227,28 @@ class _MapParser:
 
     def _nodes(self) -> dict[str, tuple[float, float]]:
         out: dict[str, tuple[float, float]] = {}
+        limit = self.limits.max_coordinate_m
         for i, rec in enumerate(self.data["node"]):
-            r = self.rd.obj(rec, i)
-            xy = (self.rd.float_(r, i, "x"), self.rd.float_(r, i, "y"))
-            tok = self.rd.str_(r, i, "token")
-            for k, v in zip("xy", xy, strict=True):
-                check_at_most(abs(v), self.limits.max_coordinate_m, str(self.path), tok, k, "|coordinate| (m)")
+            try:  # fast path for a well-formed node; anything else goes through the checked reader below
+                tok, x, y = rec["token"], rec["x"], rec["y"]
+                if type(tok) is not str or type(x) not in _NUMBER_TYPES or type(y) not in _NUMBER_TYPES:
+                    raise TypeError
+                xy = (float(x), float(y))
+                if not (abs(xy[0]) <= limit and abs(xy[1]) <= limit and math.isfinite(xy[0]) and math.isfinite(xy[1])):
+                    raise TypeError
+            except (KeyError, TypeError, OverflowError):
+                tok, xy = self._node_checked(rec, i)
             out[tok] = xy
         return out
+
+    def _node_checked(self, rec: Any, i: int) -> tuple[str, tuple[float, float]]:
+        """One node through the record reader: the error naming the field (or the node, when it is fine)."""
+        r = self.rd.obj(rec, i)
+        xy = (self.rd.float_(r, i, "x"), self.rd.float_(r, i, "y"))
+        tok = self.rd.str_(r, i, "token")
+        for k, v in zip("xy", xy, strict=True):
+            check_at_most(abs(v), self.limits.max_coordinate_m, str(self.path), tok, k, "|coordinate| (m)")
+        return tok, xy
 
     def polygon(self, layer: str, record: dict[str, Any], index: int) -> NDArray[np.float64]:
         """(V, 2) exterior of the polygon a record points at via ``polygon_token``."""

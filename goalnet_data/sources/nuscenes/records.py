@@ -86,7 +86,10 @@ class RecordReader:
         """``value`` as a finite float, or an error naming ``field``."""
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise self.error(record, index, field, f"expected a number, got {short(value)}")
-        out = float(value)
+        try:
+            out = float(value)
+        except OverflowError:  # an integer beyond float range (JSON allows any number of digits)
+            out = math.inf
         if not math.isfinite(out):
             raise self.error(record, index, field, f"non-finite value {short(value)}")
         return out

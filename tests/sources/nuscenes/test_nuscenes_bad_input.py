@@ -247,3 +247,48 @@ def test_bad_prediction_split(tmp_path: Path, entry: str, field: str, problem: s
     with pytest.raises(SourceFormatError) as info:
         reader.prediction_tokens("mini_train")
     _check(info.value, "prediction_scenes.json", "scene-0061", field, problem)
+
+
+NODE_CASES: list[Any] = [
+    {"token": "a", "x": 1.5, "y": -2},
+    {"token": "", "x": 0, "y": 0.0},  # an empty token is what the checked reader accepts too
+    {"token": "b", "x": True, "y": 1.0},
+    {"token": "c", "x": 1.0, "y": "2"},
+    {"token": 3, "x": 1.0, "y": 2.0},
+    {"x": 1.0, "y": 2.0},
+    {"token": "d", "y": 2.0},
+    ["token", "x", "y"],
+    "node",
+    {"token": "e", "x": math.inf, "y": 0.0},
+    {"token": "f", "x": -math.nan, "y": 0.0},
+    {"token": "g", "x": 2e8, "y": 0.0},
+    {"token": "h", "x": 10**400, "y": 0.0},
+    {"token": "i", "x": None, "y": 0.0},
+]
+
+
+@pytest.mark.parametrize("case", range(len(NODE_CASES)))
+@pytest.mark.parametrize("limit", [1e8, math.inf])
+def test_map_nodes_fast_path_equals_the_checked_reader(case: int, limit: float) -> None:
+    """``_MapParser._nodes`` (fast path per node) against every node through ``_node_checked`` (the oracle)."""
+    import dataclasses as dc
+    from pathlib import Path
+
+    from goalnet_data.limits import DEFAULT_LIMITS
+    from goalnet_data.sources.nuscenes.map_expansion import _MapParser
+    from goalnet_data.sources.nuscenes.records import RecordReader
+
+    parser = _MapParser.__new__(_MapParser)
+    parser.path = Path("m.json")
+    parser.limits = dc.replace(DEFAULT_LIMITS, max_coordinate_m=limit)
+    parser.rd = RecordReader(parser.path)
+    parser.data = {"node": [{"token": "ok", "x": 3.0, "y": 4}, NODE_CASES[case]]}
+
+    def outcome(fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except Exception as exc:  # noqa: BLE001 - the oracle's exception, whatever it is, must be the same
+            return type(exc).__name__, str(exc)
+
+    want = outcome(lambda: dict(parser._node_checked(r, i) for i, r in enumerate(parser.data["node"])))
+    assert outcome(parser._nodes) == want
