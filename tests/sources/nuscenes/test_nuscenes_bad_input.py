@@ -287,7 +287,7 @@ def test_map_nodes_fast_path_equals_the_checked_reader(case: int, limit: float) 
     def outcome(fn: Callable[[], Any]) -> Any:
         try:
             return fn()
-        except Exception as exc:  # noqa: BLE001 - the oracle's exception, whatever it is, must be the same
+        except Exception as exc:
             return type(exc).__name__, str(exc)
 
     want = outcome(lambda: dict(parser._node_checked(r, i) for i, r in enumerate(parser.data["node"])))
