@@ -99,11 +99,20 @@ class SegmentGrid:
         cell_keys, cell_start = np.unique(keys, return_index=True)
         cell_end = np.append(cell_start[1:], len(keys))[: len(cell_start)]  # no cells: no ends
         self._cell_keys, self._cell_start, self._cell_end = cell_keys, cell_start, cell_end
-        segs = self._cell_segments
-        self._cells: dict[int, IntArray] = {
-            int(k): segs[a:b]
-            for k, a, b in zip(cell_keys.tolist(), cell_start.tolist(), cell_end.tolist(), strict=True)
-        }
+        self._cell_dict: dict[int, IntArray] | None = None
+
+    @property
+    def _cells(self) -> dict[int, IntArray]:
+        """Cell key -> its segments, for single-point queries (built on the first: batch queries never need it)."""
+        if self._cell_dict is None:
+            segs = self._cell_segments
+            self._cell_dict = {
+                int(k): segs[a:b]
+                for k, a, b in zip(
+                    self._cell_keys.tolist(), self._cell_start.tolist(), self._cell_end.tolist(), strict=True
+                )
+            }
+        return self._cell_dict
 
     @staticmethod
     def _key(cx: IntArray, cy: IntArray) -> IntArray:
