@@ -277,6 +277,16 @@ def _near_boxes(bbox: Array, pose: Array, reach_m: float) -> IntArray:
     return out
 
 
+def _to_actor_pair(p: Array, q: Array, pose: Array) -> tuple[Array, Array]:
+    """``(_to_actor(p, pose), _to_actor(q, pose))`` with the pose's cosines and sines computed once."""
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    out = []
+    for points in (p, q):
+        dx, dy = points[:, 0] - pose[:, 0], points[:, 1] - pose[:, 1]
+        out.append(np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1))
+    return out[0], out[1]
+
+
 class MapContextBuilder:
     """A scene's map prepared once (resampled lanes, control segments); :meth:`columns` fills shard rows."""
 
@@ -343,9 +353,8 @@ class MapContextBuilder:
         pair = np.repeat(np.arange(len(row)), n_seg)
         seg = np.arange(len(pair)) - np.repeat(np.cumsum(n_seg) - n_seg, n_seg)  # segment index in its lane
         start = self.offsets[lane[pair]] + seg
-        p_row = row[pair]
-        a = _to_actor(self.points[start], pose[p_row])
-        b = _to_actor(self.points[start + 1], pose[p_row])
+        p_pose = pose[row[pair]]
+        a, b = _to_actor_pair(self.points[start], self.points[start + 1], p_pose)
         t0, t1, hit = clip_segments(a, b, self.box)
         hit &= (t1 - t0) * np.hypot(*(b - a).T) > _MIN_PIECE_M
         k = np.flatnonzero(hit)
