@@ -32,7 +32,7 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from goalnet_data.config import MapContextConfig
-from goalnet_data.geometry.polygon import clip_polygons
+from goalnet_data.geometry.polygon import clip_polygons, clip_segments, near_boxes
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
 from goalnet_data.map.lane_graph import LaneGraph
 from goalnet_data.scene.scene import Scene
@@ -222,27 +222,6 @@ def _resample_lanes_uncached(lanes: LaneGraph, spacing_m: float, tolerance_m: fl
     return pts[keep], np.concatenate([[0], np.cumsum(kept_counts)]).astype(np.int64)
 
 
-Box = tuple[float, float, float, float]
-
-
-def clip_segments(a: Array, b: Array, box: Box) -> tuple[Array, Array, NDArray[np.bool_]]:
-    """Liang-Barsky: segments a -> b (S, 2) against ``[x0, x1] x [y0, y1]``: ``(t0, t1, hit)`` each (S,).
-
-    The clipped segment is ``a + t (b - a)`` for t in ``[t0, t1]``; ``hit`` is False where it misses the box.
-    """
-    x0, x1, y0, y1 = box
-    d = b - a
-    p = np.stack([-d[:, 0], d[:, 0], -d[:, 1], d[:, 1]], axis=1)  # (S, 4)
-    q = np.stack([a[:, 0] - x0, x1 - a[:, 0], a[:, 1] - y0, y1 - a[:, 1]], axis=1)  # (S, 4)
-    zero = p == 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(zero, 0.0, q / np.where(zero, 1.0, p))
-    t0 = np.max(np.where(p < 0, r, 0.0), axis=1, initial=0.0)
-    t1 = np.min(np.where(p > 0, r, 1.0), axis=1, initial=1.0)
-    outside_parallel = (zero & (q < 0)).any(axis=1)
-    return t0, t1, (t0 <= t1) & ~outside_parallel
-
-
 CLIP_CHUNK_VERTICES = 1 << 20
 """Polygon vertices clipped at once by :meth:`MapContextBuilder.columns` (bounds its temporaries to ~200 MB)."""
 
@@ -258,23 +237,6 @@ def _to_actor(points: Array, pose: Array) -> Array:
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
     dx, dy = points[:, 0] - pose[:, 0], points[:, 1] - pose[:, 1]
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
-
-
-_NEAR_SLACK_M = 1.0
-"""Margin of :func:`_near_boxes`' coarse test: far above the rounding of the exact per-row test it precedes."""
-
-
-def _near_boxes(bbox: Array, pose: Array, reach_m: float) -> IntArray:
-    """(ascending) indices of the boxes ``[x0, y0, x1, y1]`` within ``reach_m`` (+ slack) of the poses' bounding box.
-
-    A box farther than that from the box around all poses is farther than ``reach_m`` from each pose, so the exact
-    per-row test drops it anyway: this only saves that test the rows x boxes work of the far ones.
-    """
-    lo, hi = np.fmin.reduce(pose[:, :2], axis=0), np.fmax.reduce(pose[:, :2], axis=0)  # NaN rows: dropped per row
-    dx = np.maximum(np.maximum(bbox[:, 0] - hi[0], lo[0] - bbox[:, 2]), 0.0)
-    dy = np.maximum(np.maximum(bbox[:, 1] - hi[1], lo[1] - bbox[:, 3]), 0.0)
-    out: IntArray = np.flatnonzero(np.hypot(dx, dy) <= reach_m + _NEAR_SLACK_M)
-    return out
 
 
 def _to_actor_pair(p: Array, q: Array, pose: Array) -> tuple[Array, Array]:
@@ -341,7 +303,7 @@ class MapContextBuilder:
     def _lane_columns(self, pose: Array, ts: NDArray[np.int64]) -> dict[str, pa.Array]:
         lanes, n_rows = self.lanes, len(pose)
         if len(lanes) and n_rows:
-            near = _near_boxes(self.lane_bbox, pose, self.reach_m)  # ascending: the pairs stay row-major
+            near = near_boxes(self.lane_bbox, pose, self.reach_m)  # ascending: the pairs stay row-major
             bb = self.lane_bbox[near]
             dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
             dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)
@@ -425,7 +387,7 @@ class MapContextBuilder:
         if self.polygons and n_rows:
             # Sutherland-Hodgman output lies in the polygon's convex hull (so its bounding box) and in the window
             # (within reach_m of the pose): a polygon whose box is farther than reach_m clips to nothing
-            near = _near_boxes(self.polygon_bbox, pose, self.reach_m)  # ascending: the pairs keep their order
+            near = near_boxes(self.polygon_bbox, pose, self.reach_m)  # ascending: the pairs keep their order
             bb = self.polygon_bbox[near]
             dx = np.maximum(np.maximum(bb[None, :, 0] - pose[:, None, 0], pose[:, None, 0] - bb[None, :, 2]), 0.0)
             dy = np.maximum(np.maximum(bb[None, :, 1] - pose[:, None, 1], pose[:, None, 1] - bb[None, :, 3]), 0.0)

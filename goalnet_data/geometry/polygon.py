@@ -1,4 +1,4 @@
-"""Small vectorized polygon predicates (no shapely dependency).
+"""Small vectorized polygon and segment geometry (no shapely dependency).
 
 Polygons are (V, 2) float64 vertex arrays, closed implicitly (the last vertex connects to the first);
 holes are not represented.
@@ -11,6 +11,8 @@ from numpy.typing import ArrayLike, NDArray
 
 _F64 = NDArray[np.float64]
 _I64 = NDArray[np.int64]
+Box = tuple[float, float, float, float]
+"""An axis-aligned window ``(x0, x1, y0, y1)``."""
 
 
 def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_]:
@@ -103,3 +105,38 @@ def clip_polygon(poly: _F64, box: tuple[float, float, float, float]) -> _F64:
     """:func:`clip_polygons` of one (M, 2) polygon (used to tile large source polygons)."""
     verts, _ = clip_polygons(np.asarray(poly, dtype=np.float64), np.array([0, len(poly)], dtype=np.int64), box)
     return verts
+
+
+def clip_segments(a: _F64, b: _F64, box: Box) -> tuple[_F64, _F64, NDArray[np.bool_]]:
+    """Liang-Barsky: segments a -> b (S, 2) against ``[x0, x1] x [y0, y1]``: ``(t0, t1, hit)`` each (S,).
+
+    The clipped segment is ``a + t (b - a)`` for t in ``[t0, t1]``; ``hit`` is False where it misses the box.
+    """
+    x0, x1, y0, y1 = box
+    d = b - a
+    p = np.stack([-d[:, 0], d[:, 0], -d[:, 1], d[:, 1]], axis=1)  # (S, 4)
+    q = np.stack([a[:, 0] - x0, x1 - a[:, 0], a[:, 1] - y0, y1 - a[:, 1]], axis=1)  # (S, 4)
+    zero = p == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(zero, 0.0, q / np.where(zero, 1.0, p))
+    t0 = np.max(np.where(p < 0, r, 0.0), axis=1, initial=0.0)
+    t1 = np.min(np.where(p > 0, r, 1.0), axis=1, initial=1.0)
+    outside_parallel = (zero & (q < 0)).any(axis=1)
+    return t0, t1, (t0 <= t1) & ~outside_parallel
+
+
+_NEAR_SLACK_M = 1.0
+"""Margin of :func:`near_boxes`' coarse test: far above the rounding of the exact per-row test it precedes."""
+
+
+def near_boxes(bbox: _F64, pose: _F64, reach_m: float) -> _I64:
+    """(ascending) indices of the boxes ``[x0, y0, x1, y1]`` within ``reach_m`` (+ slack) of the poses' bounding box.
+
+    A box farther than that from the box around all poses is farther than ``reach_m`` from each pose, so the exact
+    per-row test drops it anyway: this only saves that test the rows x boxes work of the far ones.
+    """
+    lo, hi = np.fmin.reduce(pose[:, :2], axis=0), np.fmax.reduce(pose[:, :2], axis=0)  # NaN rows: dropped per row
+    dx = np.maximum(np.maximum(bbox[:, 0] - hi[0], lo[0] - bbox[:, 2]), 0.0)
+    dy = np.maximum(np.maximum(bbox[:, 1] - hi[1], lo[1] - bbox[:, 3]), 0.0)
+    out: _I64 = np.flatnonzero(np.hypot(dx, dy) <= reach_m + _NEAR_SLACK_M)
+    return out
