@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from goalnet_data.config import FeatureConfig, MapContextConfig
-from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked
+from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked, prepare_paths
 from goalnet_data.goals import GoalPaths, GoalStats, propose_goals
 from goalnet_data.kinematics import AgentStates, estimate_states
 from goalnet_data.labels import PathLabels, auto_label
@@ -210,19 +210,21 @@ def compute_features(
         pts = np.concatenate([rollout[goals.actor], fut_xy[goals.actor]], axis=1)  # (P, R + F, 2)
         # labels use the paper's operator exactly; the path-frame features and targets extend the end segments,
         # which is the same inside the path and keeps points past its end invertible (fast actors, short paths)
-        ext = path_from_world(pts, goals.points, goals.valid, extend_ends=True)
+        prep = prepare_paths(goals.points, goals.valid)  # once for both projections
+        ext = path_from_world(pts, goals.points, goals.valid, extend_ends=True, prepared=prep)
         ac = np.stack([ext.along_m, ext.cross_m], axis=-1)
         rollout_ac = ac[:, :r]
         future_ac = np.where(fut_ok[goals.actor][..., None], ac[:, r:], 0.0)
         # where the extended operator's closest point lies on the path itself it is also the paper's (clamping
         # only makes the end segments farther); only points projecting past an end need the paper's operator
-        seg = np.diff(goals.points, axis=1)
-        length = np.where(goals.valid[:, 1:], np.hypot(seg[..., 0], seg[..., 1]), 0.0).sum(axis=1)
+        length = np.where(goals.valid[:, 1:], prep.seg_len, 0.0).sum(axis=1)  # prep.seg_len: hypot of each step
         along_f = ext.along_m[:, r:]
         cross_future = ext.cross_m[:, r:].copy()
         past = (along_f < 0.0) | (along_f > length[:, None])
         if past.any():  # each path's past-the-end points in one projection
-            cross_future[past] = path_from_world_masked(fut_xy[goals.actor], past, goals.points, goals.valid).cross_m
+            cross_future[past] = path_from_world_masked(
+                fut_xy[goals.actor], past, goals.points, goals.valid, prepared=prep
+            ).cross_m
     else:
         rollout_ac = np.zeros((0, r, 2))
         future_ac = np.zeros((0, f, 2))

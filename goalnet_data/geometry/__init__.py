@@ -13,7 +13,13 @@ Conventions, written once:
   ``ValueError``; no function returns NaN for finite, valid input.
 """
 
-from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked, path_from_world_rows, world_from_path
+from goalnet_data.geometry.frenet import (
+    path_from_world,
+    path_from_world_masked,
+    path_from_world_rows,
+    prepare_paths,
+    world_from_path,
+)
 from goalnet_data.geometry.polyline import (
     arc_lengths,
     check_polyline,
@@ -31,6 +37,7 @@ __all__ = [
     "path_from_world_masked",
     "path_from_world_rows",
     "polyline_curvature",
+    "prepare_paths",
     "remove_repeated_points",
     "resample_polyline",
     "rotation",

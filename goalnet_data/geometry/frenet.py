@@ -86,17 +86,24 @@ def _prepare(path: ArrayLike, path_valid: ArrayLike | None, lead: tuple[int, ...
     if (valid != (np.arange(n_points) < n_valid[..., None])).any():
         raise ValueError("path_valid: valid points must form a prefix of each path")
     seg_valid = valid[..., 1:]
-    if not np.isfinite(np.where(valid[..., None], p, 0.0)).all():
+    if not np.isfinite(p).all() and not np.isfinite(np.where(valid[..., None], p, 0.0)).all():
         raise ValueError("path: contains non-finite coordinates")
     seg_vec = np.diff(p, axis=-2)
     seg_len = np.hypot(seg_vec[..., 0], seg_vec[..., 1])
-    bad = seg_valid & ~(seg_len >= MIN_SEGMENT_M)
+    all_valid = bool(seg_valid.all())
+    bad = ~(seg_len >= MIN_SEGMENT_M) if all_valid else seg_valid & ~(seg_len >= MIN_SEGMENT_M)
     if bad.any():
         where = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(f"path: zero-length segment (repeated point) at {where}")
-    seg_len = np.where(seg_valid, seg_len, 1.0)
-    seg_vec = np.where(seg_valid[..., None], seg_vec, np.array([1.0, 0.0]))
-    cum = np.concatenate([np.zeros(lead + (1,)), np.cumsum(np.where(seg_valid, seg_len, 0.0), axis=-1)], axis=-1)
+    if all_valid:  # nothing to pad (the common case: every goal path reaches its full length)
+        seg_sum = seg_len
+    else:  # padding: unit length along +x, zero arc length (the same values np.where writes)
+        invalid = ~seg_valid
+        seg_vec[invalid] = (1.0, 0.0)
+        seg_sum = np.where(seg_valid, seg_len, 0.0)
+        seg_len[invalid] = 1.0
+    cum = np.zeros(lead + (n_points,))
+    np.cumsum(seg_sum, axis=-1, out=cum[..., 1:])
     return _Prepared(p, p[..., :-1, :], seg_vec, seg_len, seg_valid, cum, n_valid.astype(np.int64))
 
 
@@ -110,7 +117,11 @@ def _points(points: ArrayLike, name: str) -> Array:
 
 
 def path_from_world(
-    points: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None, extend_ends: bool = False
+    points: ArrayLike,
+    path: ArrayLike,
+    path_valid: ArrayLike | None = None,
+    extend_ends: bool = False,
+    prepared: _Prepared | None = None,
 ) -> PathCoordinates:
     """Project world points into the frame of a path (the paper's operator Pi_rho, Eqs. 1-2).
 
@@ -124,6 +135,8 @@ def path_from_world(
         extend_ends: False (the paper's operator): points beyond an end project onto that end.
             True: the first and last segments are extended into rays, so such points get ``a < 0`` or
             ``a > length`` and :func:`world_from_path` inverts the projection everywhere.
+        prepared: :func:`prepare_paths` of ``path`` and ``path_valid`` ((P, L, 2) paths, (P, T, 2) points):
+            skips preparing them again, bit for bit the same result.
 
     Returns:
         :class:`PathCoordinates` with arrays of shape (..., T).
@@ -131,6 +144,12 @@ def path_from_world(
     Raises:
         ValueError: degenerate paths (see module docstring) or non-finite points.
     """
+    if prepared is not None:
+        q_in = _points(points, "points")
+        n_paths = prepared.seg_len.shape[0]
+        if q_in.ndim != 3 or len(q_in) != n_paths or prepared.seg_len.ndim != 2:
+            raise ValueError(f"path_from_world: prepared for {n_paths} paths, got points {q_in.shape}")
+        return _project_prepared(q_in, prepared, (n_paths,), extend_ends, True)
     return _project(points, path, path_valid, extend_ends, blocked=True)
 
 
@@ -186,8 +205,25 @@ def path_from_world_rows(
     return PathCoordinates(*(np.concatenate([getattr(c, f) for c in parts]) for f in PathCoordinates._fields))
 
 
+def prepare_paths(path: ArrayLike, path_valid: ArrayLike | None = None) -> _Prepared:
+    """Validate and prepare (P, L, 2) paths once, for several :func:`path_from_world_masked` calls (``prepared=``).
+
+    Raises:
+        ValueError: degenerate paths (see module docstring).
+    """
+    p_in = np.asarray(path, dtype=np.float64)
+    if p_in.ndim != 3:
+        raise ValueError(f"prepare_paths: expected (P, L, 2), got {p_in.shape}")
+    return _prepare(p_in, path_valid, p_in.shape[:1])
+
+
 def path_from_world_masked(
-    points: ArrayLike, mask: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None, extend_ends: bool = False
+    points: ArrayLike,
+    mask: ArrayLike,
+    path: ArrayLike,
+    path_valid: ArrayLike | None = None,
+    extend_ends: bool = False,
+    prepared: _Prepared | None = None,
 ) -> PathCoordinates:
     """:func:`path_from_world` of the points ``points[p, k]`` where ``mask[p, k]``, against path p.
 
@@ -203,6 +239,8 @@ def path_from_world_masked(
         path: (P, L, 2) paths.
         path_valid: (P, L) valid prefixes; None means all valid.
         extend_ends: as in :func:`path_from_world`.
+        prepared: :func:`prepare_paths` of ``path`` and ``path_valid`` (skips preparing them again; the
+            result is the same, bit for bit: each path's prepared values depend only on that path).
 
     Returns:
         :class:`PathCoordinates` of shape (M,), in ``np.nonzero(mask)`` order.
@@ -219,9 +257,14 @@ def path_from_world_masked(
     n_out = int(count.sum())
     along, cross, segment = np.zeros(n_out), np.zeros(n_out), np.zeros(n_out, dtype=np.int64)
     rows = np.flatnonzero(count)
+    if prepared is not None and prepared.seg_len.shape[0] != len(p_in):
+        raise ValueError(f"path_from_world_masked: prepared for {prepared.seg_len.shape[0]} paths, got {len(p_in)}")
     if len(rows):  # each path with points validated and prepared once; a bucket gathers its prepared values
         _points(q[m], "points")
-        prep = _prepare(p_in[rows], None if valid is None else valid[rows], rows.shape)
+        if prepared is None:
+            prep = _prepare(p_in[rows], None if valid is None else valid[rows], rows.shape)
+        else:
+            prep = prepared
     # paths bucketed by their number of points (1, 2, 3-4, 5-8, ...) so that padding stays under half a bucket
     bucket = np.ceil(np.log2(count[rows])).astype(np.int64)
     for b in np.unique(bucket).tolist():
@@ -229,7 +272,7 @@ def path_from_world_masked(
         slot = np.argsort(~m[rb], axis=1, kind="stable")[:, : int(count[rb].max())]  # selected first, in k order
         filled = np.arange(slot.shape[1])[None, :] < count[rb, None]
         slot = np.where(filled, slot, slot[:, :1])
-        at = np.searchsorted(rows, rb)  # rb's positions among the prepared rows
+        at = rb if prepared is not None else np.searchsorted(rows, rb)  # rb's rows among the prepared ones
         gathered = _Prepared(  # the projection needs only the first point of each path (its local origin)
             prep.path[at, :1], prep.seg_start[at], prep.seg_vec[at], prep.seg_len[at], prep.seg_valid[at], prep.cum[at],
             prep.n_valid[at],

@@ -320,3 +320,83 @@ def test_masked_variant_with_equal_counts_is_bit_identical_to_one_call(
     got = path_from_world_masked(np.concatenate([q, q[:1]]), np.concatenate([mask, none]), bad, bad_valid, extend)
     for a, b in zip(got, ref, strict=True):
         np.testing.assert_array_equal(a.view(np.int64), b.reshape(-1).view(np.int64))
+
+
+def _old_prepare(path: np.ndarray, path_valid: np.ndarray | None, lead: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+    """main's ``frenet._prepare`` before the all-valid fast path, kept as the oracle (values only)."""
+    p = np.broadcast_to(np.asarray(path, dtype=np.float64), lead + np.shape(path)[-2:])
+    n_points = p.shape[-2]
+    valid = np.ones(lead + (n_points,), bool) if path_valid is None else np.broadcast_to(path_valid, lead + (n_points,))
+    n_valid = valid.sum(axis=-1)
+    seg_valid = valid[..., 1:]
+    if not np.isfinite(np.where(valid[..., None], p, 0.0)).all():
+        raise ValueError("path: contains non-finite coordinates")
+    seg_vec = np.diff(p, axis=-2)
+    seg_len = np.hypot(seg_vec[..., 0], seg_vec[..., 1])
+    if (seg_valid & ~(seg_len >= 1e-6)).any():
+        raise ValueError("path: zero-length segment (repeated point)")
+    seg_len = np.where(seg_valid, seg_len, 1.0)
+    seg_vec = np.where(seg_valid[..., None], seg_vec, np.array([1.0, 0.0]))
+    cum = np.concatenate([np.zeros(lead + (1,)), np.cumsum(np.where(seg_valid, seg_len, 0.0), axis=-1)], axis=-1)
+    return p, p[..., :-1, :], seg_vec, seg_len, seg_valid, cum, n_valid.astype(np.int64)
+
+
+@settings(max_examples=80, deadline=None)
+@given(batches(), st.sampled_from(["none", "all", "prefix"]), st.sampled_from([0.0, -0.0, np.nan, np.inf]))
+def test_prepare_equals_the_old_one_bit_for_bit(
+    batch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], kind: str, pad: float
+) -> None:
+    """The fast path for all-valid paths and the in-place padding give main's prepared values, bit for bit;
+    padding values (here 0, -0.0, NaN or inf) are ignored; a non-finite valid point or a repeated one raises."""
+    from goalnet_data.geometry import frenet
+    from goalnet_data.geometry.polyline import MIN_SEGMENT_M
+
+    assert MIN_SEGMENT_M == 1e-6  # the oracle's copy of the threshold
+    paths, valid, _, _ = batch
+    paths = paths.copy()
+    v = None if kind == "none" else (np.ones_like(valid) if kind == "all" else valid)
+    if v is not None:
+        paths[~v] = pad
+    got = frenet._prepare(paths, v, paths.shape[:1])
+    ref = _old_prepare(paths, v, paths.shape[:1])
+    for a, b in zip(got, ref, strict=True):
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.shape == b.shape and a.dtype == b.dtype
+        if a.dtype == np.float64:
+            np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+        else:
+            np.testing.assert_array_equal(a, b)
+    bad = paths.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        frenet._prepare(bad, v, paths.shape[:1])
+    rep = paths.copy()
+    rep[0, 1] = rep[0, 0]
+    with pytest.raises(ValueError, match="zero-length"):
+        frenet._prepare(rep, v, paths.shape[:1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(batches(), st.booleans(), st.integers(0, 2**32 - 1))
+def test_prepared_paths_give_the_unprepared_results_bit_for_bit(
+    batch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], extend: bool, seed: int
+) -> None:
+    """``prepared=`` (one preparation for both feature projections) changes nothing: path_from_world and the
+    masked variant against prepare_paths' output equal the calls that prepare the paths themselves."""
+    from goalnet_data.geometry import path_from_world_masked, prepare_paths
+
+    paths, valid, pts, noise = batch
+    q = pts + noise
+    prep = prepare_paths(paths, valid)
+    for a, b in zip(path_from_world(q, paths, valid, extend, prepared=prep), path_from_world(q, paths, valid, extend),
+                    strict=True):  # fmt: skip
+        np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+    mask = np.random.default_rng(seed).random(q.shape[:2]) < 0.4
+    got = path_from_world_masked(q, mask, paths, valid, extend, prepared=prep)
+    ref = path_from_world_masked(q, mask, paths, valid, extend)
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+    with pytest.raises(ValueError, match="prepared for"):
+        path_from_world_masked(q[:0], mask[:0], paths[:0], valid[:0], extend, prepared=prep)
+    with pytest.raises(ValueError, match="prepared for"):
+        path_from_world(np.concatenate([q, q]), paths, valid, extend, prepared=prep)
