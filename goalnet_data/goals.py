@@ -249,20 +249,27 @@ def _sample_block(
     local = np.clip(local, 0.0, lane_length)
     # segment lookup on the flat arc coordinate, interpolation in the lane's own arc length: the result
     # depends only on the lane's points, never on where the lane sits in the graph (order-invariant, exact)
-    first, last = graph.offsets[lane], graph.offsets[lane + 1] - 1
-    seg = np.searchsorted(graph.flat_arc_m, graph.lane_base_m[lane] + local, side="right") - 1
+    first, last = np.take(graph.offsets[:-1], lane), np.take(graph.offsets[1:] - 1, lane)
+    seg = np.searchsorted(graph.flat_arc_m, np.take(graph.lane_base_m, lane) + local, side="right") - 1
     seg = np.clip(seg, first, last - 1)
     for _ in range(2):  # exact rule on local arc length: the last segment with cum_m[seg] <= local
-        seg = np.where((seg + 1 < last) & (graph.cum_m[np.minimum(seg + 1, last)] <= local), seg + 1, seg)
-        seg = np.where((seg > first) & (graph.cum_m[seg] > local), seg - 1, seg)
-    c0, c1 = graph.cum_m[seg], graph.cum_m[seg + 1]
-    frac = np.clip((local - c0) / (c1 - c0), 0.0, 1.0)[..., None]
-    pts = graph.points[seg] + frac * (graph.points[seg + 1] - graph.points[seg])
+        seg = np.where((seg + 1 < last) & (np.take(graph.cum_m, np.minimum(seg + 1, last)) <= local), seg + 1, seg)
+        seg = np.where((seg > first) & (np.take(graph.cum_m, seg) > local), seg - 1, seg)
+    c0, c1 = np.take(graph.cum_m, seg), np.take(graph.cum_m, seg + 1)
+    frac = np.clip((local - c0) / (c1 - c0), 0.0, 1.0)
+    # p0 + frac * (p1 - p0) per coordinate, gathered from contiguous coordinate columns (the same operations)
+    pts = np.empty(lane.shape + (2,))
+    for c in range(2):
+        col = np.ascontiguousarray(graph.points[:, c])
+        p0 = np.take(col, seg)
+        pts[..., c] = p0 + frac * (np.take(col, seg + 1) - p0)
     overshot = bool((overshoot > 0).any())
-    if overshot or add_overshoot:
-        d = graph.points[last] - graph.points[last - 1]
+    if overshot or add_overshoot:  # each lane's end direction once (the same values as per sample)
+        ends = graph.offsets[1:] - 1
+        d = graph.points[ends] - graph.points[ends - 1]
         d /= np.hypot(d[..., 0], d[..., 1])[..., None]
-        pts = pts + overshoot[..., None] * d
+        for c in range(2):
+            pts[..., c] = pts[..., c] + overshoot * np.take(np.ascontiguousarray(d[:, c]), lane)
     valid = along[None, :] <= total[:, None] + 1e-9
     return pts, valid, total, lane_start, overshot
 
