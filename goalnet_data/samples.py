@@ -42,12 +42,15 @@ def sample_tracks(
     n_frames = len(ts)
     if n_frames == 0 or len(idx) == 0:
         return np.zeros(want.shape + (2,)), np.zeros(want.shape, dtype=bool)
-    valid = tracks.valid[idx]  # (A, T)
+    # the per-frame tables of every track once when the rows repeat agents (neighbour windows: k per row),
+    # else of the rows' agents only; integer tables, so the same values either way
+    whole = len(idx) > len(tracks.valid)
+    valid = tracks.valid if whole else tracks.valid[idx]  # (A, T)
     frame_no = np.arange(n_frames)
     # prev_valid[a, f]: last valid frame <= f (or -1); next_valid[a, f]: first valid frame >= f (or T)
     prev_valid = np.maximum.accumulate(np.where(valid, frame_no, -1), axis=1)
     next_valid = np.minimum.accumulate(np.where(valid, frame_no, n_frames)[:, ::-1], axis=1)[:, ::-1]
-    rows = np.arange(len(idx))[:, None]
+    rows = idx[:, None] if whole else np.arange(len(idx))[:, None]
     f_le = np.searchsorted(ts, want, side="right") - 1  # last frame with t <= w (or -1)
     f_ge = np.searchsorted(ts, want, side="left")  # first frame with t >= w (or T)
     lo = np.where(f_le >= 0, prev_valid[rows, np.clip(f_le, 0, n_frames - 1)], -1)
