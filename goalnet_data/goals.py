@@ -253,8 +253,12 @@ def _sample_block(
     seg = np.searchsorted(graph.flat_arc_m, np.take(graph.lane_base_m, lane) + local, side="right") - 1
     seg = np.clip(seg, first, last - 1)
     for _ in range(2):  # exact rule on local arc length: the last segment with cum_m[seg] <= local
-        seg = np.where((seg + 1 < last) & (np.take(graph.cum_m, np.minimum(seg + 1, last)) <= local), seg + 1, seg)
-        seg = np.where((seg > first) & (np.take(graph.cum_m, seg) > local), seg - 1, seg)
+        up = (seg + 1 < last) & (np.take(graph.cum_m, np.minimum(seg + 1, last)) <= local)
+        seg = np.where(up, seg + 1, seg)
+        down = (seg > first) & (np.take(graph.cum_m, seg) > local)
+        seg = np.where(down, seg - 1, seg)
+        if not (up.any() or down.any()):  # nothing moved: another pass computes the same (the usual case)
+            break
     c0, c1 = np.take(graph.cum_m, seg), np.take(graph.cum_m, seg + 1)
     frac = np.clip((local - c0) / (c1 - c0), 0.0, 1.0)
     # p0 + frac * (p1 - p0) per coordinate, gathered from contiguous coordinate columns (the same operations)
