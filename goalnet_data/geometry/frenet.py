@@ -377,6 +377,7 @@ def _closest_segment(
     svf, len2f = flat(sv, (n_seg,)), flat(len2, (n_seg,))
     lof, hif, okf = flat(lower, (n_seg,)), flat(upper, (n_seg,)), flat(seg_valid, (n_seg,))
     step = max(1, _BLOCK_ELEMENTS // (n_t * n_seg))
+    base = np.arange(min(step, n_b) * n_t, dtype=np.int64) * n_seg  # flat offset of each (b, t) row of a block
     for lo in range(0, n_b, step):
         hi = min(n_b, lo + step)
         qv = qf[lo:hi] @ np.swapaxes(vf[lo:hi], -1, -2)  # (b, T, S)
@@ -402,7 +403,7 @@ def _closest_segment(
         thr += best  # best + tie_rel * (1 + best)
         k = np.argmax(dx <= thr, axis=-1)
         out[lo:hi] = k
-        out_qv[lo:hi] = np.take_along_axis(qv, k[..., None], axis=-1)[..., 0]
+        out_qv[lo:hi] = np.take(qv.reshape(-1), base[: k.size] + k.reshape(-1)).reshape(k.shape)  # qv[b, t, k]
     return out.reshape(lead + (n_t,)), out_qv.reshape(lead + (n_t,))
 
 
