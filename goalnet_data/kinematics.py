@@ -88,8 +88,8 @@ def _fitted_acceleration(
     start = int(np.searchsorted(ts[: frame + 1], t_now - fit_s * 1e6 - window_us / 2.0))
     tau = (ts[start : frame + 1].astype(np.float64) - t_now) * 1e-6  # (K,) <= 0
     w = tracks.valid[:, start : frame + 1].astype(np.float64)  # (A, K)
-    xy_all = tracks.xy()
-    rel = xy_all[:, start : frame + 1] - xy_all[:, frame : frame + 1]  # about the current point: conditioning
+    win = np.stack([tracks.x[:, start : frame + 1], tracks.y[:, start : frame + 1]], axis=-1)  # (A, K, 2)
+    rel = win - win[:, -1:]  # about the current point (frame is the window's last): conditioning
     xy = np.where(w[:, :, None] > 0, rel, 0.0)  # (A, K, 2)
     n = tracks.num_agents
     earliest = np.where(w > 0, tau[None, :], np.inf).min(axis=1) if tau.size else np.full(n, np.inf)
@@ -122,7 +122,11 @@ def estimate_states(tracks: AgentTracks, frame: int, config: KinematicsConfig | 
         raise ValueError(f"estimate_states: frame {frame} outside [0, {tracks.num_frames})")
     ts = tracks.timestamps_us
     window_us = cfg.window_s * 1e6
-    xy = tracks.xy()
+
+    def xy_at(f: int) -> Array:  # (A, 2) positions at one frame, not the whole (A, T, 2) track per call
+        return np.stack([tracks.x[:, f], tracks.y[:, f]], axis=-1)
+
+    xy_now = xy_at(frame)
     n = tracks.num_agents
     valid = tracks.valid[:, frame]
     vel = np.zeros((n, 2))
@@ -134,20 +138,21 @@ def estimate_states(tracks: AgentTracks, frame: int, config: KinematicsConfig | 
     if f1 >= 0:
         dt1 = (ts[frame] - ts[f1]) * 1e-6
         vel_ok = valid & tracks.valid[:, f1]
-        vel = np.where(vel_ok[:, None], (xy[:, frame] - xy[:, f1]) / dt1, 0.0)
+        xy_1 = xy_at(f1)
+        vel = np.where(vel_ok[:, None], (xy_now - xy_1) / dt1, 0.0)
         yaw_rate = np.where(vel_ok, wrap_angle(tracks.yaw[:, frame] - tracks.yaw[:, f1]) / dt1, 0.0)
         f2 = _previous_frame(ts, f1, window_us)
         if f2 >= 0:
             dt2 = (ts[f1] - ts[f2]) * 1e-6
             acc_ok = vel_ok & tracks.valid[:, f2]
-            v_prev = (xy[:, f1] - xy[:, f2]) / dt2
+            v_prev = (xy_1 - xy_at(f2)) / dt2
             acc = np.where(acc_ok[:, None], (vel - v_prev) / dt1, 0.0)
     if cfg.acceleration_fit_s is not None:
         acc, acc_ok = _fitted_acceleration(tracks, frame, cfg.acceleration_fit_s, window_us)
         acc_ok &= vel_ok
         acc = np.where(acc_ok[:, None], acc, 0.0)
     return AgentStates(
-        xy=xy[:, frame].copy(),
+        xy=xy_now,
         yaw=tracks.yaw[:, frame].copy(),
         velocity=vel,
         acceleration=acc,
