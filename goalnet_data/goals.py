@@ -372,11 +372,13 @@ def propose_goals(
     stats.paths = len(keep)
     stats.zero_goal_actors = int((counts == 0).sum())
     keep_idx = np.array(keep, dtype=np.int64)
-    lane_lists = [all_seqs[r] for r in keep]
-    lane_counts = np.array([len(s) for s in lane_lists], dtype=np.int64)
+    lane_counts = np.array([len(all_seqs[r]) for r in keep], dtype=np.int64)
     lane_offsets = np.concatenate([[0], np.cumsum(lane_counts)]).astype(np.int64)
-    lane_index = np.array([v for s in lane_lists for v in s], dtype=np.int64)
-    lane_start_flat = np.concatenate([lane_start[r, : len(all_seqs[r])] for r in keep]) if keep else np.zeros(0)
+    n_lanes = int(lane_counts.sum())
+    lane_index = np.fromiter(itertools.chain.from_iterable(all_seqs[r] for r in keep), dtype=np.int64, count=n_lanes)
+    # each kept path's lane starts, row-major: the concatenation of the rows' used prefixes
+    used = np.arange(lane_start.shape[1])[None, :] < lane_counts[:, None]
+    lane_start_flat = lane_start[keep_idx][used] if keep else np.zeros(0)
     paths = GoalPaths(
         points=pts[keep_idx] if len(keep_idx) else np.zeros((0, n_points, 2)),
         valid=valid[keep_idx] if len(keep_idx) else np.zeros((0, n_points), dtype=bool),

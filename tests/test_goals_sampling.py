@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from goals_reference import old_sample_block
@@ -81,3 +83,24 @@ def test_sampler_equals_mains_on_random_chains(seed: int, n_lanes: int, scale: f
     seqs, start = _sequences(graph, graph.points[rng.integers(0, len(graph.points), size=6)], 0.5 * scale)
     if seqs:
         _assert_same(graph, seqs, start, 1.0 * scale)
+
+
+@pytest.mark.parametrize("name", ["ladder", "fan", "ends", "ring"])
+def test_lane_csr_of_kept_paths_matches_their_sequences(name: str) -> None:
+    """GoalPaths' lane CSR (gathered with one mask, not per path): each kept path's lanes run from the lane
+    under its first point, and its lane starts are the running sums of the lane lengths from -start, bit for bit."""
+    from goalnet_data.config import GoalConfig
+
+    graph = LaneGraph.from_specs(MAPS[name]())
+    rng = np.random.default_rng(5)
+    xy = graph.points[rng.integers(0, len(graph.points), size=10)]
+    paths, _ = goals.propose_goals(graph, xy, np.zeros(len(xy)), GoalConfig(max_paths=5))
+    assert paths.num_paths and len(paths.lane_index) == len(paths.lane_start_m) == paths.lane_offsets[-1]
+    for p in range(paths.num_paths):
+        lanes = paths.lanes_of(p)
+        starts = paths.lane_start_m[paths.lane_offsets[p] : paths.lane_offsets[p + 1]]
+        assert len(lanes) >= 1 and starts[0] <= 0.0
+        expect = np.concatenate([[0.0], np.cumsum(graph.length_m[lanes])[:-1]]) - (-starts[0])
+        assert expect.tobytes() == starts.tobytes()
+        for a, b in itertools.pairwise(lanes.tolist()):  # consecutive lanes are successors
+            assert b in graph.successor_index[graph.successor_offsets[a] : graph.successor_offsets[a + 1]]
