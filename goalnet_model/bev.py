@@ -429,18 +429,38 @@ def _draw_controls(canvas: _Canvas, m: MapContextBatch) -> None:
 
 
 def _draw_polygons(canvas: _Canvas, m: MapContextBatch) -> None:
-    if not len(m.polygon_kind):
+    """Fill every crosswalk and drivable-area polygon with opencv, one call per polygon (as the oracle does).
+
+    The fixed-point vertices of the whole batch are computed in one pass; polygons whose vertices all lie beyond
+    one side of the image (their fill cannot reach it) are not handed to opencv.
+    """
+    kind = m.polygon_kind
+    if not len(kind):
         return
-    cfg = canvas.cfg
-    shift = 2
-    for r in np.flatnonzero(np.diff(m.polygon_offsets)):
-        for g in range(int(m.polygon_offsets[r]), int(m.polygon_offsets[r + 1])):
-            poly = m.polygon_points[m.polygon_point_offsets[g] : m.polygon_point_offsets[g + 1]]
-            channel = _POLYGON_CHANNEL.get(int(m.polygon_kind[g]))
-            if channel is None:
-                continue
-            px = pixels_from_actor(cfg, poly)
-            cv2.fillPoly(canvas.image[r, channel], [px], 1.0, cv2.LINE_8, shift)
+    cfg, p = canvas.cfg, canvas.p
+    channel = np.full(len(kind), -1, dtype=np.int64)
+    for value, ch in _POLYGON_CHANNEL.items():
+        channel[kind == value] = ch
+    offsets = m.polygon_point_offsets
+    counts = np.diff(offsets)
+    todo = np.flatnonzero(channel >= 0)
+    px = pixels_from_actor(cfg, m.polygon_points)  # (V, 2) [col, row] * 2**shift, elementwise: as per polygon
+    nonempty = np.flatnonzero(counts > 0)
+    if len(nonempty):
+        # per-polygon vertex bounds; the spans between non-empty polygons' starts are exactly their own points
+        margin = 4 << _SHIFT  # a fill stays within a pixel of its vertices' hull; 4 pixels to spare
+        hi = ((p - 1) << _SHIFT) + margin
+        lo = np.minimum.reduceat(px, offsets[nonempty], axis=0)
+        up = np.maximum.reduceat(px, offsets[nonempty], axis=0)
+        reach = np.ones(len(kind), dtype=bool)  # empty polygons go to opencv as before
+        reach[nonempty] = ~((up < -margin).any(axis=1) | (lo > hi).any(axis=1))
+        todo = todo[reach[todo]]
+    row_of = np.repeat(np.arange(len(m.polygon_offsets) - 1), np.diff(m.polygon_offsets))
+    image = canvas.image
+    rows, channels = row_of[todo].tolist(), channel[todo].tolist()
+    spans = zip(rows, channels, offsets[todo].tolist(), offsets[todo + 1].tolist(), strict=True)
+    for r, ch, a, b in spans:
+        cv2.fillPoly(image[r, ch], [px[a:b]], 1.0, cv2.LINE_8, _SHIFT)
 
 
 def _draw_actors(canvas: _Canvas, table: pa.Table | pa.RecordBatch) -> None:
