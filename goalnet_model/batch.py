@@ -18,7 +18,7 @@ from torch import Tensor
 
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.tensors import ragged_to_numpy, to_numpy
-from goalnet_model.bev import bev_rasters, map_bev_rasters
+from goalnet_model.bev import MAP_BEV_COLUMNS, bev_rasters, map_bev_rasters
 from goalnet_model.config import BevConfig
 
 STATE_FEATURES = 10
@@ -88,6 +88,44 @@ class Batch:
             v = getattr(self, f.name)
             out[f.name] = v.to(device, non_blocking=True) if isinstance(v, Tensor) else v
         return Batch(**out)
+
+
+BATCH_COLUMNS: tuple[str, ...] = (
+    "num_goals",
+    "history_xy",
+    "history_valid",
+    "velocity_xy",
+    "acceleration_xy",
+    "speed_mps",
+    "yaw_rate_rps",
+    "length_m",
+    "width_m",
+    "velocity_valid",
+    "acceleration_valid",
+    "future_valid",
+    "future_xy",
+    "goal_paths_xy",
+    "goal_paths_valid",
+    "target_probs",
+    "category",
+    "rollout_xy",
+    "goal_rasters",
+    "goal_rollouts_ac",
+    "future_ac",
+    "world_from_actor",
+    "scene_id",
+    "sample_id",
+    "actor_id",
+)
+"""Every column :func:`batch_from_arrow` reads without a BEV raster."""
+
+_GOAL_PATH_BEV_COLUMNS = ("neighbors_xy", "neighbors_yaw", "neighbors_size", "neighbors_speed", "neighbors_valid")
+
+
+def batch_columns(bev: BevConfig | None = None) -> tuple[str, ...]:
+    """The columns :func:`batch_from_arrow` reads with this BEV setting, in a fixed order (no duplicates)."""
+    extra = () if bev is None else MAP_BEV_COLUMNS if bev.map_context else _GOAL_PATH_BEV_COLUMNS
+    return tuple(dict.fromkeys((*BATCH_COLUMNS, *extra)))
 
 
 def _pad_ragged(values: NDArray[Any], offsets: NDArray[np.int64], n_max: int) -> NDArray[Any]:
@@ -162,8 +200,9 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
     state = np.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0)
     future_valid = fixed("future_valid", (T,)).astype(bool)
     future_xy = np.where(future_valid[..., None], fixed("future_xy", (T, 2)), 0.0).astype(np.float32)
-    paths_xy = ragged("goal_paths_xy", (L, 2)).astype(np.float32)  # (B, N, L, 2)
-    paths_valid = ragged("goal_paths_valid", (L,)).astype(bool)  # (B, N, L)
+    # ragged() returns a fresh padded array: converting it in place (copy=False) saves a copy of the largest columns
+    paths_xy = ragged("goal_paths_xy", (L, 2)).astype(np.float32, copy=False)  # (B, N, L, 2)
+    paths_valid = ragged("goal_paths_valid", (L,)).astype(bool, copy=False)  # (B, N, L)
     probs_values, probs_offsets = ragged_to_numpy(_col(table, "target_probs"), ())
     if not np.array_equal(np.diff(probs_offsets), counts + 1):
         raise ValueError("column target_probs: expected num_goals + 1 entries per row")
@@ -171,6 +210,8 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
     target_free = np.asarray(probs_values, dtype=np.float32)[probs_offsets[1:] - 1]  # (B,) the last entry
     goal_mask = np.arange(n_max)[None, :] < counts[:, None]  # (B, N)
     target_goal = np.where(goal_mask, probs[:, :n_max], 0.0).astype(np.float32)  # (B, N)
+
+    rollouts_ac = ragged("goal_rollouts_ac", (T, 2)).astype(np.float32, copy=False)
 
     bev_image: Tensor | None = None
     if bev is not None and bev.map_context:
@@ -208,9 +249,9 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
         future_valid=t(future_valid),
         goal_paths_xy=t(paths_xy),
         goal_paths_valid=t(paths_valid),
-        goal_rasters=t(ragged("goal_rasters", S.RASTER_SHAPE).astype(np.float32)),
-        goal_rollouts_ac=t(np.nan_to_num(ragged("goal_rollouts_ac", (T, 2)).astype(np.float32))),
-        future_ac=t(ragged("future_ac", (T, 2)).astype(np.float32)),
+        goal_rasters=t(ragged("goal_rasters", S.RASTER_SHAPE).astype(np.float32, copy=False)),
+        goal_rollouts_ac=t(np.nan_to_num(rollouts_ac, copy=False)),
+        future_ac=t(ragged("future_ac", (T, 2)).astype(np.float32, copy=False)),
         goal_mask=t(goal_mask),
         target_goal=t(target_goal),
         target_free=t(target_free),

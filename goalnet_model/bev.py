@@ -355,6 +355,30 @@ def _draw_histories(
     canvas.put(index, 0, np.repeat(fade, n))
 
 
+MAP_BEV_COLUMNS: tuple[str, ...] = (
+    "map_lane_xy",
+    "map_lane_type",
+    "map_lane_is_intersection",
+    "map_lane_light",
+    "map_control_xy",
+    "map_control_kind",
+    "map_polygon_xy",
+    "map_polygon_kind",
+    "neighbors_xy",
+    "neighbors_valid",
+    "neighbors_yaw",
+    "neighbors_size",
+    "neighbors_speed",
+    "neighbors_past_xy",
+    "neighbors_past_valid",
+    "history_xy",
+    "history_valid",
+    "length_m",
+    "width_m",
+)
+"""Every column :func:`map_bev_rasters` reads (a loader reads only these and the batch's own)."""
+
+
 def map_bev_rasters(cfg: BevConfig, table: pa.Table | pa.RecordBatch) -> NDArray[np.float32]:
     """The (B, len(BevChannel), P, P) float32 BEV raster of every row of ``table`` (shard rows, schema >= 1.1).
 

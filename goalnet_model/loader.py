@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import zlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -27,7 +27,7 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from goalnet_data.shards.dataset import ShardDataset, open_dataset
 from goalnet_data.shards.selection import MIN_EVAL_DISPLACEMENT_M, SELECTION_COLUMNS, Selection, selection_mask
-from goalnet_model.batch import Batch, batch_from_arrow
+from goalnet_model.batch import Batch, batch_columns, batch_from_arrow
 from goalnet_model.config import BevConfig
 
 __all__ = [
@@ -181,7 +181,7 @@ class ShardStream(IterableDataset[Batch]):
         self.epoch = 0
         self.cache_bytes = cache_bytes
         self.ranks = rank_and_world() if across_ranks else (0, 1)  # taken here: workers get a copy
-        self._cache: dict[tuple[int, int], pa.RecordBatch] = {}
+        self._cache: dict[tuple[int, int, tuple[str, ...] | None], pa.RecordBatch] = {}
         self._cached_bytes = 0
         self._worker_iterations = 0
 
@@ -212,8 +212,24 @@ class ShardStream(IterableDataset[Batch]):
             mine = [mine[i] for i in rng.permutation(len(mine))]
         return mine
 
-    def iter_tables(self) -> Iterator[pa.Table]:
-        """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short)."""
+    def _open(self, shard: int, columns: tuple[str, ...] | None) -> pa.ipc.RecordBatchFileReader:
+        """A reader of one shard, verified first (``open_shard``), decoding only ``columns`` when given."""
+        reader = self.dataset.open_shard(shard)
+        if columns is None:
+            return reader
+        names = reader.schema.names
+        fields = sorted({names.index(c) for c in (*columns, "scene_id", *SELECTION_COLUMNS) if c in names})
+        handle = self.dataset.location.filesystem.open_input_file(self.dataset.shard_path(self.dataset.shards[shard]))
+        return pa.ipc.open_file(handle, options=pa.ipc.IpcReadOptions(included_fields=fields))
+
+    def iter_tables(self, columns: Sequence[str] | None = None) -> Iterator[pa.Table]:
+        """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short).
+
+        Args:
+            columns: decode only these columns (and the selection's, and ``scene_id``); None: every column.
+                The rows and their order do not depend on it.
+        """
+        wanted = None if columns is None else tuple(columns)
         slot, readers = reader_slot(self.ranks)
         epoch = self._current_epoch()
         rng = np.random.default_rng([self.seed, epoch, slot])
@@ -223,12 +239,12 @@ class ShardStream(IterableDataset[Batch]):
         for start in range(0, len(units), self.shuffle_buffer):
             parts: list[pa.RecordBatch] = []
             for shard, b in units[start : start + self.shuffle_buffer]:
-                cached = self._cache.get((shard, b))
+                cached = self._cache.get((shard, b, wanted))
                 if cached is not None:
                     parts.append(cached)
                     continue
                 if shard not in readers_open:
-                    readers_open[shard] = self.dataset.open_shard(shard)
+                    readers_open[shard] = self._open(shard, wanted)
                 rb = self.dataset.get_batch(readers_open[shard], shard, b)
                 keep = selection_mask(rb, self.selection)
                 scene_keep = self.scene_filter.mask(rb)
@@ -236,7 +252,7 @@ class ShardStream(IterableDataset[Batch]):
                     keep = pc.and_(keep, scene_keep)
                 rb = rb.filter(keep)
                 if self._cached_bytes + rb.nbytes <= self.cache_bytes:
-                    self._cache[(shard, b)] = rb
+                    self._cache[(shard, b, wanted)] = rb
                     self._cached_bytes += rb.nbytes
                 parts.append(rb)
             table = pa.Table.from_batches(parts, schema=parts[0].schema) if parts else None
@@ -254,7 +270,7 @@ class ShardStream(IterableDataset[Batch]):
             yield carry
 
     def __iter__(self) -> Iterator[Batch]:
-        for table in self.iter_tables():
+        for table in self.iter_tables(batch_columns(self.bev)):  # the columns the batch reads, no others
             yield batch_from_arrow(table, self.bev)
 
 
