@@ -16,9 +16,11 @@ the older goal-path-only BEV, in the same run (the goal-path raster's own rate i
 (``loader_samples_per_s*_w<N>``), and ``<model>_best_loader_over_train`` is the best of them over the training
 rate (with the worker count that gave it). ``--device cuda`` (or ``auto``) trains on the GPU, named in
 ``device_name``; the loader always runs on the CPU, so the ratios say whether N workers keep that GPU fed.
-``--reference-repo`` loads another checkout's ``goalnet_model/bev.py`` (e.g. main's) into this process and
-times its map raster interleaved with this one's on the same batches (``bev_map_raster_reference_*``, and the
-ratio ``bev_map_raster_over_reference``): on a shared machine only a same-process ratio means anything.
+``--reference-repo`` loads another checkout's ``goalnet_model/bev.py``, ``batch.py`` and ``loader.py`` (e.g.
+main's) into this process: its map raster and batch assembly are timed interleaved with this one's on the same
+batches (``*_reference_samples_per_s_cpu``, ratios ``*_over_reference``), and its loader right after this one's
+for each setting (``loader_samples_per_s*_reference``, ``loader*_over_reference``): on a shared machine only a
+same-run ratio means anything.
 """
 
 from __future__ import annotations
@@ -26,15 +28,18 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import pyarrow as pa
 import torch
 
+import goalnet_model.loader as loader_module
 from goalnet_data.pipeline.build import build_dataset
 from goalnet_data.pipeline.config import BuildOptions, PipelineConfig
 from goalnet_data.shards.dataset import open_dataset
@@ -42,25 +47,38 @@ from goalnet_data.testing import ToySource
 from goalnet_model.batch import Batch, batch_from_arrow
 from goalnet_model.bev import map_bev_rasters
 from goalnet_model.config import BevConfig, ModelConfig, ModelKind
-from goalnet_model.loader import Selection, ShardStream, make_loader, resolve_device
+from goalnet_model.loader import Selection, ShardStream, resolve_device
 from goalnet_model.models import build_model
 
 
-def loader_rate(uri: str, batch_size: int, bev: bool, workers: int, cached: bool) -> float:
-    """Rows/s of the second epoch (``cached``: decoded rows kept in memory from the first)."""
+def loader_rates(
+    uri: str, batch_size: int, bev: bool, workers: int, cached: bool, modules: list[Any], epochs: int = 3
+) -> list[float]:
+    """Rows/s of each loader module's stream (``goalnet_model.loader`` or :func:`load_reference`'s).
+
+    After a first epoch (which fills the cache when ``cached``: decoded rows kept in memory), ``epochs`` more are
+    timed (wall clock: workers are other processes), the modules' epochs interleaved so that all see the same
+    machine load; each module's best epoch counts (a shared machine only ever slows an epoch down).
+    """
     cfg = ModelConfig().bev if bev else None
-    stream = ShardStream(
-        uri, batch_size, Selection.TRAIN, shuffle=True, bev=cfg, cache_bytes=(1 << 31) if cached else 0
-    )
-    loader = make_loader(stream, workers)
-    for _ in loader:  # first epoch: fills the cache
-        pass
-    stream.set_epoch(1)
-    rows = 0
-    t0 = time.perf_counter()
-    for b in loader:
-        rows += len(b)
-    return rows / (time.perf_counter() - t0)
+    cache = (1 << 31) if cached else 0
+    streams = [
+        m.ShardStream(uri, batch_size, Selection.TRAIN, shuffle=True, bev=cfg, cache_bytes=cache) for m in modules
+    ]
+    loaders = [m.make_loader(s, workers) for m, s in zip(modules, streams, strict=True)]
+    for loader in loaders:
+        for _ in loader:
+            pass
+    best = [0.0] * len(modules)
+    for epoch in range(1, epochs + 1):
+        for i, (stream, loader) in enumerate(zip(streams, loaders, strict=True)):
+            stream.set_epoch(epoch)
+            rows = 0
+            t0 = time.perf_counter()
+            for b in loader:
+                rows += len(b)
+            best[i] = max(best[i], rows / (time.perf_counter() - t0))
+    return best
 
 
 def record_batches(uri: str, batch_size: int) -> list[pa.RecordBatch]:
@@ -85,15 +103,36 @@ def cpu_rates(
     return {name: rows / sorted(v)[len(v) // 2] for name, v in times.items()}
 
 
-def load_reference_bev(repo: Path) -> ModuleType:
-    """``repo/goalnet_model/bev.py`` as a separate module (its imports resolve to this checkout's packages)."""
-    path = repo / "goalnet_model" / "bev.py"
-    spec = importlib.util.spec_from_file_location("reference_goalnet_bev", path)
+def _load_module(repo: Path, name: str) -> ModuleType:
+    path = repo / "goalnet_model" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"reference_goalnet_{name}", path)
     if spec is None or spec.loader is None:
         raise SystemExit(f"bench_model: cannot load {path}")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
     return module
+
+
+def load_reference_bev(repo: Path) -> ModuleType:
+    """``repo/goalnet_model/bev.py`` as a separate module (its imports resolve to this checkout's packages)."""
+    return _load_module(repo, "bev")
+
+
+def load_reference(repo: Path) -> tuple[ModuleType, ModuleType, ModuleType]:
+    """``repo``'s ``bev``, ``batch`` and ``loader`` modules, each importing the others of ``repo`` (everything
+    else, goalnet_data and the config included, resolves to this checkout's packages)."""
+    names = ("goalnet_model.bev", "goalnet_model.batch")
+    saved = {n: sys.modules[n] for n in names}
+    try:
+        bev = _load_module(repo, "bev")
+        sys.modules["goalnet_model.bev"] = bev
+        batch = _load_module(repo, "batch")
+        sys.modules["goalnet_model.batch"] = batch
+        loader = _load_module(repo, "loader")
+    finally:
+        sys.modules.update(saved)
+    return bev, batch, loader
 
 
 def train_rate(batches: list[Batch], kind: ModelKind, modes: int, device: torch.device) -> float:
@@ -161,7 +200,7 @@ def main() -> None:
         device = resolve_device(args.device)
     except ValueError as e:
         raise SystemExit(f"bench_model: {e}") from None
-    reference = load_reference_bev(args.reference_repo) if args.reference_repo is not None else None
+    reference = load_reference(args.reference_repo) if args.reference_repo is not None else None
     with tempfile.TemporaryDirectory() as tmp:
         uri = args.shards
         if uri is None:
@@ -180,12 +219,17 @@ def main() -> None:
             for bev in (False, True):
                 for cached in (False, True):
                     key = f"loader_samples_per_s{'_bev' if bev else ''}{'_cached' if cached else ''}"
-                    rate = round(loader_rate(uri, args.batch_size, bev, w, cached), 1)
+                    modules = [loader_module] if reference is None else [loader_module, reference[2]]
+                    rates = [round(r, 1) for r in loader_rates(uri, args.batch_size, bev, w, cached, modules)]
+                    rate = rates[0]
                     results[f"{key}_w{w}"] = rate
                     if cached:
                         cached_rate[(bev, w)] = rate
                     if w == workers[0]:
                         results[key] = rate
+                    if reference is not None:
+                        results[f"{key}_reference_w{w}"] = rates[1]
+                        results[f"{key.replace('_samples_per_s', '')}_over_reference_w{w}"] = round(rate / rates[1], 2)
         bev_cfg, legacy = ModelConfig().bev, BevConfig(map_context=False)
         tables = record_batches(uri, args.batch_size)
         draws: dict[str, Callable[[pa.RecordBatch], object]] = {
@@ -195,7 +239,10 @@ def main() -> None:
             "batch_goal_path_bev": lambda t: batch_from_arrow(t, legacy),
         }
         if reference is not None:
-            draws["bev_map_raster_reference"] = lambda t: reference.map_bev_rasters(bev_cfg, t)
+            ref_bev, ref_batch = reference[0], reference[1]
+            draws["bev_map_raster_reference"] = lambda t: ref_bev.map_bev_rasters(bev_cfg, t)
+            draws["batch_no_bev_reference"] = ref_batch.batch_from_arrow
+            draws["batch_map_bev_reference"] = lambda t: ref_batch.batch_from_arrow(t, bev_cfg)
         rates = cpu_rates(tables, draws)
         for key, value in rates.items():
             results[f"{key}_samples_per_s_cpu"] = round(value, 1)
@@ -203,9 +250,12 @@ def main() -> None:
             1 / (1 / rates["batch_goal_path_bev"] - 1 / rates["batch_no_bev"]), 1
         )
         if reference is not None:
-            results["bev_map_raster_over_reference"] = round(
-                rates["bev_map_raster_only"] / rates["bev_map_raster_reference"], 2
-            )
+            for ours, ref in (
+                ("bev_map_raster", "bev_map_raster_only"),
+                ("batch_no_bev", "batch_no_bev"),
+                ("batch_map_bev", "batch_map_bev"),
+            ):
+                results[f"{ours}_over_reference"] = round(rates[ref] / rates[f"{ours}_reference"], 2)
         plain = list(ShardStream(uri, args.batch_size, Selection.TRAIN, shuffle=True))
         with_bev = list(ShardStream(uri, args.batch_size, Selection.TRAIN, shuffle=True, bev=ModelConfig().bev))
         for name, kind, modes in MODELS:

@@ -56,3 +56,23 @@ def test_cuda_without_a_gpu_is_a_one_line_error(bench: ModuleType, monkeypatch: 
     monkeypatch.setattr(sys, "argv", ["bench_model.py", "--workers", "-1"])
     with pytest.raises(SystemExit, match="--workers"):
         bench.main()
+
+
+def test_reference_loader_is_another_checkouts_code_timed_alongside(bench: ModuleType, toy_shards: Path) -> None:
+    """``load_reference`` wires the reference's bev -> batch -> loader together and leaves ours in place."""
+    import goalnet_model.batch
+    import goalnet_model.bev
+    import goalnet_model.loader
+
+    ref_bev, ref_batch, ref_loader = bench.load_reference(REPO)  # this checkout as its own reference
+    assert sys.modules["goalnet_model.batch"] is goalnet_model.batch
+    assert sys.modules["goalnet_model.bev"] is goalnet_model.bev
+    assert ref_loader.batch_from_arrow is ref_batch.batch_from_arrow is not goalnet_model.batch.batch_from_arrow
+    assert ref_batch.map_bev_rasters is ref_bev.map_bev_rasters is not goalnet_model.bev.map_bev_rasters
+    ours = list(ShardStream(str(toy_shards), 64, Selection.TRAIN, shuffle=True, bev=ModelConfig().bev))
+    theirs = list(ref_loader.ShardStream(str(toy_shards), 64, Selection.TRAIN, shuffle=True, bev=ModelConfig().bev))
+    assert len(ours) == len(theirs) > 1
+    for a, b in zip(ours, theirs, strict=True):
+        assert a.actor_id == b.actor_id and torch.equal(a.bev, b.bev) and torch.equal(a.goal_rasters, b.goal_rasters)
+    rates = bench.loader_rates(str(toy_shards), 64, True, 0, True, [goalnet_model.loader, ref_loader], epochs=1)
+    assert len(rates) == 2 and min(rates) > 0
