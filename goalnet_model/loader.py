@@ -23,6 +23,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import torch
 import torch.distributed as dist
+from numpy.typing import NDArray
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from goalnet_data.shards.dataset import ShardDataset, open_dataset
@@ -238,10 +239,12 @@ class ShardStream(IterableDataset[Batch]):
         carry: pa.Table | None = None
         for start in range(0, len(units), self.shuffle_buffer):
             parts: list[pa.RecordBatch] = []
+            kept: list[NDArray[np.int64] | None] = []  # the selected rows of each part; None: all of them
             for shard, b in units[start : start + self.shuffle_buffer]:
                 cached = self._cache.get((shard, b, wanted))
                 if cached is not None:
                     parts.append(cached)
+                    kept.append(None)
                     continue
                 if shard not in readers_open:
                     readers_open[shard] = self._open(shard, wanted)
@@ -250,17 +253,33 @@ class ShardStream(IterableDataset[Batch]):
                 scene_keep = self.scene_filter.mask(rb)
                 if scene_keep is not None:
                     keep = pc.and_(keep, scene_keep)
+                if self.shuffle and not self.cache_bytes:
+                    # the shuffle's take below copies the selected rows anyway: no filtered copy first
+                    kept.append(np.flatnonzero(np.asarray(keep.to_numpy(zero_copy_only=False), dtype=bool)))
+                    parts.append(rb)
+                    continue
                 rb = rb.filter(keep)
                 if self._cached_bytes + rb.nbytes <= self.cache_bytes:
                     self._cache[(shard, b, wanted)] = rb
                     self._cached_bytes += rb.nbytes
                 parts.append(rb)
-            table = pa.Table.from_batches(parts, schema=parts[0].schema) if parts else None
-            if table is None or table.num_rows == 0:
+                kept.append(None)
+            if sum(rb.num_rows if k is None else len(k) for rb, k in zip(parts, kept, strict=True)) == 0:
                 continue
             if carry is not None and carry.num_rows:
-                table = pa.concat_tables([carry, table])
-            if self.shuffle:
+                carried = carry.to_batches()
+                parts, kept = [*carried, *parts], [*(None for _ in carried), *kept]
+            table = pa.Table.from_batches(parts, schema=parts[0].schema)
+            if any(k is not None for k in kept):  # the selected rows of the buffer, in order, as row numbers
+                first = np.cumsum([0, *(rb.num_rows for rb in parts)])
+                rows = np.concatenate(
+                    [
+                        first[i] + (np.arange(rb.num_rows) if k is None else k)
+                        for i, (rb, k) in enumerate(zip(parts, kept, strict=True))
+                    ]
+                )
+                table = table.take(pa.array(rows[rng.permutation(len(rows))]))  # == filter, then take(permutation)
+            elif self.shuffle:
                 table = table.take(pa.array(rng.permutation(table.num_rows)))
             full = table.num_rows // self.batch_size * self.batch_size
             for i in range(0, full, self.batch_size):

@@ -19,7 +19,7 @@ from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.shards.selection import SELECTION_COLUMNS
 from goalnet_model.batch import Batch, batch_columns, batch_from_arrow
 from goalnet_model.config import BevConfig
-from goalnet_model.loader import Selection, ShardStream
+from goalnet_model.loader import SceneFilter, Selection, ShardStream
 
 BEVS = (None, BevConfig(), BevConfig(map_context=False))
 
@@ -82,3 +82,31 @@ def test_batch_tensors_own_their_memory(toy_shards: Path) -> None:
             v.fill_(True) if v.dtype == torch.bool else v.fill_(7)  # a read-only Arrow buffer would raise or crash
     assert_batches_equal(batch_from_arrow(table, BevConfig()), again)
     assert_batches_equal(batch_from_arrow(ds.read_shard(0).slice(0, 64), BevConfig()), again)
+
+
+@pytest.mark.parametrize(("batch_size", "buffer"), [(48, 8), (100, 3), (7, 1)])
+def test_the_unfiltered_shuffle_yields_the_rows_the_filtered_one_does(
+    toy_shards: Path, batch_size: int, buffer: int
+) -> None:
+    """Without a cache the shuffle takes the selected rows straight from the decoded batches (no filtered copy
+    first); with one it filters first (the first implementation): the same rows, in the same order, in every epoch,
+    a hold-out scene filter and the carry between buffers included."""
+    held = SceneFilter(frozenset(open_dataset(str(toy_shards)).shards[0].scenes[:1]), keep_listed=False)
+
+    def rows(cache: int, epoch: int) -> list[tuple[str, str]]:
+        stream = ShardStream(
+            str(toy_shards), batch_size, Selection.TRAIN, shuffle=True, seed=5, scene_filter=held,
+            shuffle_buffer=buffer, cache_bytes=cache,
+        )  # fmt: skip
+        out: list[tuple[str, str]] = []
+        for e in range(epoch + 1):  # the cached stream's later epochs read from its cache
+            stream.set_epoch(e)
+            tables = list(stream.iter_tables())
+            ids = [(t["sample_id"].to_pylist(), t["actor_id"].to_pylist()) for t in tables]
+            out = [pair for samples, actors in ids for pair in zip(samples, actors, strict=True)]
+        return out
+
+    for epoch in (0, 1):
+        direct, filtered = rows(0, epoch), rows(1 << 30, epoch)
+        assert direct == filtered and len(direct) == len(set(direct)) > batch_size
+    assert rows(0, 0) != rows(0, 1)  # the epochs are shuffled differently
