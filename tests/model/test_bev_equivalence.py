@@ -218,3 +218,47 @@ def test_real_nuscenes_mini_rows_match_the_first_implementation(tmp_path: Path) 
     assert table.num_rows > 500
     for start in range(0, table.num_rows, 512):
         assert_same(BevConfig(), table.slice(start, 512))
+
+
+def _with_polygons(table: pa.Table, polygons: list[list[np.ndarray]], kinds: list[list[int]]) -> pa.Table:
+    """``table`` with each row's map polygons replaced (actor-frame vertices)."""
+    xy_type = table.schema.field("map_polygon_xy").type
+    kind_type = table.schema.field("map_polygon_kind").type
+    xy = pa.array([[p.astype(np.float32).tolist() for p in row] for row in polygons], type=xy_type)
+    kind = pa.array(kinds, type=kind_type)
+    table = table.set_column(table.schema.get_field_index("map_polygon_xy"), "map_polygon_xy", xy)
+    return table.set_column(table.schema.get_field_index("map_polygon_kind"), "map_polygon_kind", kind)
+
+
+def test_polygons_off_near_across_and_around_the_image() -> None:
+    """Polygons whose vertices all lie beyond one side are skipped (they draw nothing); polygons just off a side,
+    across the image (vertices beyond two opposite sides), around it or crossing a corner are drawn as opencv
+    draws them, for every geometry."""
+    for cfg in GEOMETRIES:
+        top, bottom = cfg.ahead_m, cfg.ahead_m - cfg.size_px * cfg.resolution_m  # actor-frame x of the image edges
+        left = cfg.size_px / 2 * cfg.resolution_m  # +y
+        res = cfg.resolution_m
+
+        def box(x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
+            return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+
+        far, near = 10 * res, 1.5 * res
+        cases = [
+            box(top + far, top + 3 * far, -left, left),  # beyond the top: skipped
+            box(bottom - 3 * far, bottom - far, -left, left),  # beyond the bottom
+            box(bottom, top, left + far, left + 2 * far),  # beyond the left
+            box(bottom, top, -left - 2 * far, -left - far),  # beyond the right
+            box(top + near, top + far, -left, left),  # just beyond the top: handed to opencv
+            box(bottom - far, top + far, -3.0 * res, 3.0 * res),  # across, vertices beyond top and bottom only
+            box(bottom - far, top + far, -left - far, left + far),  # around the whole image
+            box(top - 3 * res, top + far, left - 3 * res, left + far),  # across the top-left corner
+            np.array([[top + far, 0.0], [bottom - far, 0.5 * res], [bottom - far, -0.5 * res]]),  # a sliver across
+        ]
+        rows = random_rows(7, n_rows=len(cases) + 1)
+        polygons = [[c] for c in cases] + [cases]  # one per row, and all of them in the last row
+        kinds = [[1] for _ in cases] + [[0, 1] * (len(cases) // 2) + [1]]
+        table = _with_polygons(rows, polygons, kinds)
+        assert_same(cfg, table)
+        img = map_bev_rasters(cfg, table)
+        drawn = img[:, BevChannel.DRIVABLE_AREA].any(axis=(1, 2))
+        assert not drawn[:4].any() and drawn[5 : len(cases)].all()
