@@ -35,9 +35,9 @@ from torch import Tensor
 from torch.utils.data import Dataset
 
 from goalnet_data.shards.dataset import ShardDataset, open_dataset
-from goalnet_model.batch import Batch, batch_from_arrow
+from goalnet_model.batch import Batch, batch_columns, batch_from_arrow
 from goalnet_model.config import BevConfig
-from goalnet_model.loader import SceneFilter, Selection, selection_mask
+from goalnet_model.loader import SceneFilter, Selection, open_columns, selection_mask
 
 GOAL_FIELDS: frozenset[str] = frozenset(
     {"goal_paths_xy", "goal_paths_valid", "goal_rasters", "goal_rollouts_ac", "future_ac", "goal_mask", "target_goal"}
@@ -120,6 +120,7 @@ class GoalNetDataset(Dataset[Batch]):
         self.cache_batches = cache_batches
         self.dataset = _memory_mapped(open_dataset(uri))
         self._readers: dict[int, pa.ipc.RecordBatchFileReader] = {}
+        self._projected: dict[int, pa.ipc.RecordBatchFileReader] = {}  # decoding only the batch's columns
         self._decoded: OrderedDict[tuple[int, int], pa.RecordBatch] = OrderedDict()
         self._pid = os.getpid()
         self.rows = self._index()
@@ -160,19 +161,22 @@ class GoalNetDataset(Dataset[Batch]):
     def __getstate__(self) -> dict[str, Any]:
         """Open readers and decoded batches stay in the process that made them (spawned workers reopen)."""
         state = self.__dict__.copy()
-        state["_readers"], state["_decoded"] = {}, OrderedDict()
+        state["_readers"], state["_projected"], state["_decoded"] = {}, {}, OrderedDict()
         return state
 
     def _reader(self, shard: int) -> pa.ipc.RecordBatchFileReader:
         if self._pid != os.getpid():  # a forked worker: its own readers and cache
-            self._readers, self._decoded, self._pid = {}, OrderedDict(), os.getpid()
+            self._readers, self._projected, self._decoded, self._pid = {}, {}, OrderedDict(), os.getpid()
         reader = self._readers.get(shard)
         if reader is None:
             reader = self._readers[shard] = self.dataset.open_shard(shard)
         return reader
 
     def _record_batch(self, shard: int, b: int) -> pa.RecordBatch:
-        reader = self._reader(shard)
+        self._reader(shard)  # verified (and a forked worker's state reset) before anything is decoded
+        reader = self._projected.get(shard)
+        if reader is None:
+            reader = self._projected[shard] = open_columns(self.dataset, shard, batch_columns(self.bev))
         key = (shard, b)
         rb = self._decoded.get(key)
         if rb is not None:

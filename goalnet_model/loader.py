@@ -39,6 +39,7 @@ __all__ = [
     "count_rows",
     "holdout_scenes",
     "make_loader",
+    "open_columns",
     "reader_slot",
     "resolve_device",
     "selection_mask",
@@ -105,6 +106,23 @@ def count_rows(dataset: ShardDataset, selection: Selection, scene_filter: SceneF
                 keep = pc.and_(keep, scene_keep)
             total += int(pc.sum(keep).as_py() or 0)
     return total
+
+
+def open_columns(dataset: ShardDataset, shard: int, columns: Sequence[str] | None) -> pa.ipc.RecordBatchFileReader:
+    """A reader of one shard, verified first (``open_shard``: hash, schema), decoding only some columns.
+
+    Args:
+        dataset: the opened dataset.
+        shard: shard index.
+        columns: the columns to decode (those the shard has, plus the selection's and ``scene_id``); None: all.
+    """
+    reader = dataset.open_shard(shard)
+    if columns is None:
+        return reader
+    names = reader.schema.names
+    fields = sorted({names.index(c) for c in (*columns, "scene_id", *SELECTION_COLUMNS) if c in names})
+    handle = dataset.location.filesystem.open_input_file(dataset.shard_path(dataset.shards[shard]))
+    return pa.ipc.open_file(handle, options=pa.ipc.IpcReadOptions(included_fields=fields))
 
 
 def rank_and_world() -> tuple[int, int]:
@@ -214,14 +232,7 @@ class ShardStream(IterableDataset[Batch]):
         return mine
 
     def _open(self, shard: int, columns: tuple[str, ...] | None) -> pa.ipc.RecordBatchFileReader:
-        """A reader of one shard, verified first (``open_shard``), decoding only ``columns`` when given."""
-        reader = self.dataset.open_shard(shard)
-        if columns is None:
-            return reader
-        names = reader.schema.names
-        fields = sorted({names.index(c) for c in (*columns, "scene_id", *SELECTION_COLUMNS) if c in names})
-        handle = self.dataset.location.filesystem.open_input_file(self.dataset.shard_path(self.dataset.shards[shard]))
-        return pa.ipc.open_file(handle, options=pa.ipc.IpcReadOptions(included_fields=fields))
+        return open_columns(self.dataset, shard, columns)
 
     def iter_tables(self, columns: Sequence[str] | None = None) -> Iterator[pa.Table]:
         """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short).

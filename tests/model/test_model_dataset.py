@@ -106,3 +106,16 @@ def test_refuses_a_shard_whose_schema_differs(toy_shards: Path, tmp_path: Path) 
     # verification on read (the manifest's fingerprint against the shard's) refuses it before the schema check
     with pytest.raises((SchemaVersionError, DatasetIntegrityError), match="fingerprint"):
         GoalNetDataset(str(copy))
+
+
+@pytest.mark.parametrize("bev", [None, BevConfig(), BevConfig(map_context=False)], ids=("no-bev", "map", "goal-path"))
+def test_items_decode_only_the_batch_columns_and_equal_the_full_rows(toy_shards: Path, bev: BevConfig | None) -> None:
+    from goalnet_model.batch import batch_columns
+
+    ds = GoalNetDataset(str(toy_shards), selection=Selection.ALL, bev=bev)
+    table = _selected(toy_shards, Selection.ALL)
+    for i in (0, len(ds) // 3, len(ds) - 1):
+        _assert_batches_equal(ds[i], batch_from_arrow(table.slice(i, 1), bev))
+    decoded = ds._record_batch(*(int(v) for v in ds.rows[0, :2]))
+    assert set(decoded.schema.names) < set(table.schema.names)
+    assert set(batch_columns(bev)) <= set(decoded.schema.names)
