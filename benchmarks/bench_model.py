@@ -18,9 +18,10 @@ rate (with the worker count that gave it). ``--device cuda`` (or ``auto``) train
 ``device_name``; the loader always runs on the CPU, so the ratios say whether N workers keep that GPU fed.
 ``--reference-repo`` loads another checkout's ``goalnet_model/bev.py``, ``batch.py`` and ``loader.py`` (e.g.
 main's) into this process: its map raster and batch assembly are timed interleaved with this one's on the same
-batches (``*_reference_samples_per_s_cpu``, ratios ``*_over_reference``), and its loader right after this one's
-for each setting (``loader_samples_per_s*_reference``, ``loader*_over_reference``): on a shared machine only a
-same-run ratio means anything.
+batches (``*_reference_samples_per_s_cpu``, ratios ``*_over_reference``), and its loader's epochs interleaved with
+this one's for each setting (best of 3 epochs each, wall clock: ``loader_samples_per_s*_reference``,
+``loader*_over_reference``): on a shared machine only a same-run ratio means anything. The ``loader / train``
+ratios compare rates measured minutes apart, so machine load changes them more than the ``_over_reference`` ones.
 """
 
 from __future__ import annotations
