@@ -16,18 +16,19 @@ from __future__ import annotations
 
 import dataclasses
 import zlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import torch
 import torch.distributed as dist
+from numpy.typing import NDArray
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from goalnet_data.shards.dataset import ShardDataset, open_dataset
 from goalnet_data.shards.selection import MIN_EVAL_DISPLACEMENT_M, SELECTION_COLUMNS, Selection, selection_mask
-from goalnet_model.batch import Batch, batch_from_arrow
+from goalnet_model.batch import Batch, batch_columns, batch_from_arrow
 from goalnet_model.config import BevConfig
 
 __all__ = [
@@ -38,6 +39,7 @@ __all__ = [
     "count_rows",
     "holdout_scenes",
     "make_loader",
+    "open_columns",
     "reader_slot",
     "resolve_device",
     "selection_mask",
@@ -104,6 +106,23 @@ def count_rows(dataset: ShardDataset, selection: Selection, scene_filter: SceneF
                 keep = pc.and_(keep, scene_keep)
             total += int(pc.sum(keep).as_py() or 0)
     return total
+
+
+def open_columns(dataset: ShardDataset, shard: int, columns: Sequence[str] | None) -> pa.ipc.RecordBatchFileReader:
+    """A reader of one shard, verified first (``open_shard``: hash, schema), decoding only some columns.
+
+    Args:
+        dataset: the opened dataset.
+        shard: shard index.
+        columns: the columns to decode (those the shard has, plus the selection's and ``scene_id``); None: all.
+    """
+    reader = dataset.open_shard(shard)
+    if columns is None:
+        return reader
+    names = reader.schema.names
+    fields = sorted({names.index(c) for c in (*columns, "scene_id", *SELECTION_COLUMNS) if c in names})
+    handle = dataset.location.filesystem.open_input_file(dataset.shard_path(dataset.shards[shard]))
+    return pa.ipc.open_file(handle, options=pa.ipc.IpcReadOptions(included_fields=fields))
 
 
 def rank_and_world() -> tuple[int, int]:
@@ -181,7 +200,7 @@ class ShardStream(IterableDataset[Batch]):
         self.epoch = 0
         self.cache_bytes = cache_bytes
         self.ranks = rank_and_world() if across_ranks else (0, 1)  # taken here: workers get a copy
-        self._cache: dict[tuple[int, int], pa.RecordBatch] = {}
+        self._cache: dict[tuple[int, int, tuple[str, ...] | None], pa.RecordBatch] = {}
         self._cached_bytes = 0
         self._worker_iterations = 0
 
@@ -212,8 +231,17 @@ class ShardStream(IterableDataset[Batch]):
             mine = [mine[i] for i in rng.permutation(len(mine))]
         return mine
 
-    def iter_tables(self) -> Iterator[pa.Table]:
-        """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short)."""
+    def _open(self, shard: int, columns: tuple[str, ...] | None) -> pa.ipc.RecordBatchFileReader:
+        return open_columns(self.dataset, shard, columns)
+
+    def iter_tables(self, columns: Sequence[str] | None = None) -> Iterator[pa.Table]:
+        """Selected rows of this reader, as tables of ``batch_size`` rows (the last may be short).
+
+        Args:
+            columns: decode only these columns (and the selection's, and ``scene_id``); None: every column.
+                The rows and their order do not depend on it.
+        """
+        wanted = None if columns is None else tuple(columns)
         slot, readers = reader_slot(self.ranks)
         epoch = self._current_epoch()
         rng = np.random.default_rng([self.seed, epoch, slot])
@@ -222,29 +250,47 @@ class ShardStream(IterableDataset[Batch]):
         carry: pa.Table | None = None
         for start in range(0, len(units), self.shuffle_buffer):
             parts: list[pa.RecordBatch] = []
+            kept: list[NDArray[np.int64] | None] = []  # the selected rows of each part; None: all of them
             for shard, b in units[start : start + self.shuffle_buffer]:
-                cached = self._cache.get((shard, b))
+                cached = self._cache.get((shard, b, wanted))
                 if cached is not None:
                     parts.append(cached)
+                    kept.append(None)
                     continue
                 if shard not in readers_open:
-                    readers_open[shard] = self.dataset.open_shard(shard)
+                    readers_open[shard] = self._open(shard, wanted)
                 rb = self.dataset.get_batch(readers_open[shard], shard, b)
                 keep = selection_mask(rb, self.selection)
                 scene_keep = self.scene_filter.mask(rb)
                 if scene_keep is not None:
                     keep = pc.and_(keep, scene_keep)
+                if self.shuffle and not self.cache_bytes:
+                    # the shuffle's take below copies the selected rows anyway: no filtered copy first
+                    kept.append(np.flatnonzero(np.asarray(keep.to_numpy(zero_copy_only=False), dtype=bool)))
+                    parts.append(rb)
+                    continue
                 rb = rb.filter(keep)
                 if self._cached_bytes + rb.nbytes <= self.cache_bytes:
-                    self._cache[(shard, b)] = rb
+                    self._cache[(shard, b, wanted)] = rb
                     self._cached_bytes += rb.nbytes
                 parts.append(rb)
-            table = pa.Table.from_batches(parts, schema=parts[0].schema) if parts else None
-            if table is None or table.num_rows == 0:
+                kept.append(None)
+            if sum(rb.num_rows if k is None else len(k) for rb, k in zip(parts, kept, strict=True)) == 0:
                 continue
             if carry is not None and carry.num_rows:
-                table = pa.concat_tables([carry, table])
-            if self.shuffle:
+                carried = carry.to_batches()
+                parts, kept = [*carried, *parts], [*(None for _ in carried), *kept]
+            table = pa.Table.from_batches(parts, schema=parts[0].schema)
+            if any(k is not None for k in kept):  # the selected rows of the buffer, in order, as row numbers
+                first = np.cumsum([0, *(rb.num_rows for rb in parts)])
+                rows = np.concatenate(
+                    [
+                        first[i] + (np.arange(rb.num_rows) if k is None else k)
+                        for i, (rb, k) in enumerate(zip(parts, kept, strict=True))
+                    ]
+                )
+                table = table.take(pa.array(rows[rng.permutation(len(rows))]))  # == filter, then take(permutation)
+            elif self.shuffle:
                 table = table.take(pa.array(rng.permutation(table.num_rows)))
             full = table.num_rows // self.batch_size * self.batch_size
             for i in range(0, full, self.batch_size):
@@ -254,7 +300,7 @@ class ShardStream(IterableDataset[Batch]):
             yield carry
 
     def __iter__(self) -> Iterator[Batch]:
-        for table in self.iter_tables():
+        for table in self.iter_tables(batch_columns(self.bev)):  # the columns the batch reads, no others
             yield batch_from_arrow(table, self.bev)
 
 
