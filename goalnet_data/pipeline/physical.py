@@ -21,6 +21,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from goalnet_data.arrow_numpy import flat_numpy
 from goalnet_data.errors import PhysicalValueError
 from goalnet_data.limits import DEFAULT_LIMITS, InputLimits
 
@@ -42,24 +43,39 @@ def _leaf_row(arr: pa.Array, leaf: int) -> int:
         if pa.types.is_fixed_size_list(arr.type):
             rows = np.repeat(rows, arr.type.list_size)
         else:
-            rows = np.repeat(rows, np.diff(arr.offsets.to_numpy().astype(np.int64)))
+            offsets: NDArray[np.int64] = flat_numpy(arr.offsets).astype(np.int64)
+            rows = np.repeat(rows, np.diff(offsets))
         arr = arr.flatten()
     return int(rows[leaf])
+
+
+def _all_finite(v: NDArray[np.floating], inf_allowed: bool) -> bool:
+    """Whether every value is finite (``+inf`` passes with ``inf_allowed``): two reductions, no temporaries.
+
+    ``min`` and ``max`` propagate NaN, and -inf / +inf are the extremes, so the extremes alone decide.
+    """
+    if v.size == 0:
+        return True
+    lo, hi = v.min(), v.max()
+    if inf_allowed:  # no NaN (min propagates it) and no -inf (it would be the min); +inf may be anywhere
+        return not bool(np.isnan(lo) or lo == -np.inf)
+    return bool(np.isfinite(lo) and np.isfinite(hi))
 
 
 def _first_nonfinite(array: pa.Array | pa.ChunkedArray, inf_allowed: bool) -> tuple[int, float] | None:
     """(row, value) of the first NaN / inf leaf of a float column (``+inf`` passes with ``inf_allowed``), or None.
 
-    Chunk by chunk and without the row map (built only for a failure): the check runs on every row of a build.
+    Chunk by chunk, the all-finite case with two reductions (:func:`_all_finite`); the elementwise search and the
+    row map only for a failing chunk: the check runs on every row of a build.
     """
     chunks = array.chunks if isinstance(array, pa.ChunkedArray) else [array]
     row0 = 0
     for chunk in chunks:
-        v = np.asarray(_leaves(chunk).to_numpy(zero_copy_only=False))
-        ok = np.isfinite(v)
-        if inf_allowed:
-            ok |= v == np.inf
-        if not ok.all():
+        v = flat_numpy(_leaves(chunk))
+        if not _all_finite(v, inf_allowed):
+            ok = np.isfinite(v)
+            if inf_allowed:
+                ok |= v == np.inf
             k = int(np.argmax(~ok))
             return row0 + _leaf_row(chunk, k), float(v[k])
         row0 += len(chunk)
@@ -100,12 +116,12 @@ def check_rows(table: pa.Table, limits: InputLimits = DEFAULT_LIMITS) -> None:
 
 def _leaf_values(table: pa.Table, name: str) -> NDArray[np.generic]:
     """A fixed-size tensor column's leaf values, all rows in order."""
-    parts = [np.asarray(_leaves(c).to_numpy(zero_copy_only=False)) for c in table.column(name).chunks]
+    parts = [flat_numpy(_leaves(c)) for c in table.column(name).chunks]
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def _column(table: pa.Table, name: str) -> NDArray[np.float64]:
-    return np.asarray(table.column(name).to_numpy(), dtype=np.float64)
+    return np.asarray(_leaf_values(table, name), dtype=np.float64)
 
 
 def _range(

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from goalnet_data.arrow_numpy import flat_numpy
 from goalnet_data.shards.selection import Selection, count_selected
 from goalnet_data.shards.tensors import ragged_to_numpy
 
@@ -70,12 +71,12 @@ class BuildStats:
         """Count rows of a batch with the shard schema."""
         if table.num_rows == 0:
             return
-        n = np.asarray(table.column("num_goals").to_numpy(zero_copy_only=False), dtype=np.int64)
+        n = np.asarray(flat_numpy(table.column("num_goals")), dtype=np.int64)
         values, offsets = ragged_to_numpy(table.column("goal_followed"), ())
         cum = np.concatenate([[0], np.cumsum(values.astype(np.int64))])
         any_followed = (cum[offsets[1:]] - cum[offsets[:-1]]) > 0
-        full = np.asarray(table.column("has_full_future").to_numpy(zero_copy_only=False), dtype=bool)
-        disp = np.asarray(table.column("future_displacement_m").to_numpy(zero_copy_only=False))
+        full = np.asarray(flat_numpy(table.column("has_full_future")), dtype=bool)
+        disp = np.asarray(flat_numpy(table.column("future_displacement_m")))
         self.rows += table.num_rows
         self.goals += int(n.sum())
         self.goals_sq += int((n * n).sum())
@@ -84,10 +85,10 @@ class BuildStats:
         self.goal_free_target_rows += int((~any_followed).sum())
         self.full_future_rows += int(full.sum())
         self.moving_rows += int((full & (disp >= 1.0)).sum())
-        self.label_valid_rows += int(np.asarray(table.column("label_valid").to_numpy(zero_copy_only=False)).sum())
+        self.label_valid_rows += int(np.asarray(flat_numpy(table.column("label_valid"))).sum())
         self.train_selected_rows += count_selected(table, Selection.TRAIN)
         self.eval_selected_rows += count_selected(table, Selection.EVAL)
-        self.goals_capped_rows += int(np.asarray(table.column("goals_capped").to_numpy(zero_copy_only=False)).sum())
+        self.goals_capped_rows += int(np.asarray(flat_numpy(table.column("goals_capped"))).sum())
 
     def row_counters(self) -> dict[str, int]:
         """The counters :meth:`add_rows` computes (a reader can check these against the shards)."""

@@ -13,6 +13,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from goalnet_data.arrow_numpy import flat_numpy
+
 MIN_EVAL_DISPLACEMENT_M = 1.0
 """App. B.1: evaluation drops actors that move less than 1 m over the 6 s horizon."""
 
@@ -47,4 +49,11 @@ def count_selected(table: pa.Table | pa.RecordBatch, selection: Selection) -> in
     """Rows of ``table`` the selection keeps."""
     if table.num_rows == 0:
         return 0
+    cols = {name: table.column(name) for name in SELECTION_COLUMNS}
+    if selection is not Selection.ALL and not any(c.null_count for c in cols.values()):  # numpy: no pa.scalar,
+        keep = flat_numpy(cols["has_full_future"]) & ~flat_numpy(cols["is_parked"])  # which imports pandas
+        keep &= flat_numpy(cols["label_valid"])
+        if selection is Selection.EVAL:
+            keep &= flat_numpy(cols["future_displacement_m"]) >= MIN_EVAL_DISPLACEMENT_M
+        return int(np.count_nonzero(keep))
     return int(pc.sum(selection_mask(table, selection)).as_py() or 0)

@@ -11,6 +11,8 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from goalnet_data.arrow_numpy import flat_numpy
+
 _NUMPY_OF: dict[pa.DataType, type[np.generic]] = {
     pa.int8(): np.int8,
     pa.int16(): np.int16,
@@ -96,14 +98,14 @@ def to_numpy(array: pa.Array | pa.ChunkedArray, shape: tuple[int, ...]) -> NDArr
     flat = arr
     for _ in shape:
         flat = flat.flatten()
-    out: NDArray[np.generic] = flat.to_numpy(zero_copy_only=False).reshape((len(arr), *shape))
+    out: NDArray[np.generic] = flat_numpy(flat).reshape((len(arr), *shape))
     return out
 
 
 def list_parts(array: pa.Array | pa.ChunkedArray) -> tuple[NDArray[np.int64], pa.Array]:
     """A list column -> ((R + 1,) offsets from 0, its values sliced to the rows)."""
     arr = array.combine_chunks() if isinstance(array, pa.ChunkedArray) else array
-    offsets = arr.offsets.to_numpy().astype(np.int64)
+    offsets = flat_numpy(arr.offsets).astype(np.int64)
     inner = arr.values.slice(int(offsets[0]), int(offsets[-1] - offsets[0]))
     return offsets - offsets[0], inner
 
@@ -114,5 +116,5 @@ def ragged_to_numpy(
     """A ragged tensor column -> ((P, *shape) values, (R + 1,) offsets)."""
     offsets, inner = list_parts(array)
     if not shape:
-        return inner.to_numpy(zero_copy_only=False), offsets
+        return flat_numpy(inner), offsets
     return to_numpy(inner, shape), offsets

@@ -142,3 +142,36 @@ def _rebuild(col: pa.Array, leaves: pa.Array) -> pa.Array:
     if pa.types.is_list(col.type):
         return pa.ListArray.from_arrays(col.offsets, _rebuild(col.values, leaves))
     return leaves
+
+
+def _all_finite_oracle(v: np.ndarray, inf_allowed: bool) -> bool:
+    """The elementwise check the two-reduction fast path replaces."""
+    ok = np.isfinite(v)
+    if inf_allowed:
+        ok |= v == np.inf
+    return bool(ok.all())
+
+
+@pytest.mark.parametrize("dtype", [np.float16, np.float32, np.float64])
+def test_the_all_finite_fast_path_equals_the_elementwise_check(dtype: type) -> None:
+    from goalnet_data.pipeline.physical import _all_finite
+
+    rng = np.random.default_rng(3)
+    specials = [np.nan, -np.nan, np.inf, -np.inf, -0.0, 0.0, np.finfo(dtype).max, -np.finfo(dtype).max]
+    for n in (0, 1, 2, 15, 16, 17, 64, 1000):
+        base = (rng.normal(size=n) * 10).astype(dtype)
+        cases = [base]
+        for special in specials:
+            for at in {0, n // 2, n - 1} if n else set():
+                v = base.copy()
+                v[at] = special
+                cases.append(v)
+        if n >= 2:
+            both = base.copy()
+            both[0], both[-1] = np.inf, np.nan  # +inf allowed, but a NaN after it is not
+            cases.append(both)
+            all_inf = np.full(n, np.inf, dtype=dtype)
+            cases.append(all_inf)
+        for v in cases:
+            for inf_allowed in (False, True):
+                assert _all_finite(v, inf_allowed) == _all_finite_oracle(v, inf_allowed), (v, inf_allowed)
