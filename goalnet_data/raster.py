@@ -143,6 +143,36 @@ class Neighbors:
     valid: NDArray[np.bool_]
 
 
+def _box_cells(
+    shape: tuple[int, ...], cfg: RasterConfig, channel: IntArray, path: IntArray, a0: Array, a1: Array, c0: Array,
+    c1: Array,
+) -> tuple[IntArray, IntArray]:
+    """Cells of path-frame boxes [a0, a1] x [c0, c1] (metres) on a raster of ``shape`` (P, C, nA, nC).
+
+    Returns ``(flat, box)``: the flat raster index of every covered cell and the box covering it, boxes in
+    order and each box's cells in (along, cross) order (those that miss the raster have none).
+    """
+    cs = cfg.cell_size_m
+    n_a, n_c = cfg.along_cells, cfg.cross_cells
+    u0 = c0 / cs + n_c / 2.0
+    u1 = c1 / cs + n_c / 2.0
+    hit = np.flatnonzero((a1 >= 0) & (a0 < n_a * cs) & (u1 >= 0) & (u0 < n_c))
+    if len(hit) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    j0 = np.clip(np.floor(a0[hit] / cs), 0, n_a - 1).astype(np.int64)
+    j1 = np.clip(np.floor(a1[hit] / cs), 0, n_a - 1).astype(np.int64)
+    k0 = np.clip(np.floor(u0[hit]), 0, n_c - 1).astype(np.int64)
+    k1 = np.clip(np.floor(u1[hit]), 0, n_c - 1).astype(np.int64)
+    span = int((j1 - j0).max()) + 1
+    jj = j0[:, None] + np.arange(span)[None, :]  # (M, span)
+    kk = np.arange(n_c)[None, :]  # (1, nC)
+    ok = (jj <= j1[:, None])[:, :, None] & ((kk >= k0[:, None]) & (kk <= k1[:, None]))[:, None, :]
+    base = (path[hit] * shape[1] + channel[hit]) * n_a  # (M,)
+    flat = (base[:, None, None] + jj[:, :, None]) * n_c + kk[None, :, :]  # (M, span, nC)
+    box = np.broadcast_to(hit[:, None, None], ok.shape)
+    return flat[ok], box[ok]
+
+
 def _paint(
     raster: NDArray[np.float32],
     cfg: RasterConfig,
@@ -152,32 +182,21 @@ def _paint(
     a1: Array,
     c0: Array,
     c1: Array,
-    value: Array,
+    value: Array | None = None,
 ) -> None:
-    """Max-paint path-frame boxes [a0, a1] x [c0, c1] (metres) onto ``raster`` (P, C, nA, nC)."""
+    """Max-paint path-frame boxes [a0, a1] x [c0, c1] (metres) onto ``raster`` (P, C, nA, nC).
+
+    ``value`` None paints 1 (a 0/1 channel: the maximum of 0 or 1 and 1 is 1, so a plain store).
+    """
     if len(path) == 0:
         return
-    cs = cfg.cell_size_m
-    n_a, n_c = cfg.along_cells, cfg.cross_cells
-    u0 = c0 / cs + n_c / 2.0
-    u1 = c1 / cs + n_c / 2.0
-    hit = (a1 >= 0) & (a0 < n_a * cs) & (u1 >= 0) & (u0 < n_c)
-    if not hit.any():
+    flat, box = _box_cells(raster.shape, cfg, channel, path, a0, a1, c0, c1)
+    if len(flat) == 0:
         return
-    channel, path, value = channel[hit], path[hit], value[hit]
-    j0 = np.clip(np.floor(a0[hit] / cs), 0, n_a - 1).astype(np.int64)
-    j1 = np.clip(np.floor(a1[hit] / cs), 0, n_a - 1).astype(np.int64)
-    k0 = np.clip(np.floor(u0[hit]), 0, n_c - 1).astype(np.int64)
-    k1 = np.clip(np.floor(u1[hit]), 0, n_c - 1).astype(np.int64)
-    span = int((j1 - j0).max()) + 1
-    jj = j0[:, None] + np.arange(span)[None, :]  # (M, span)
-    kk = np.arange(n_c)[None, :]  # (1, nC)
-    ok = (jj <= j1[:, None])[:, :, None] & ((kk >= k0[:, None]) & (kk <= k1[:, None]))[:, None, :]
-    flat = ((path[:, None, None] * raster.shape[1] + channel[:, None, None]) * n_a + jj[:, :, None]) * n_c + kk[
-        :, None, :
-    ]
-    vals = np.broadcast_to(value[:, None, None], ok.shape)
-    np.maximum.at(raster.reshape(-1), flat[ok], vals[ok].astype(np.float32))
+    if value is None:
+        raster.reshape(-1)[flat] = 1.0
+    else:
+        np.maximum.at(raster.reshape(-1), flat, value[box].astype(np.float32))
 
 
 def path_rasters(
@@ -207,22 +226,29 @@ def path_rasters(
         return raster
     pts, valid = paths.points, paths.valid
     # curvature at the first sample of each cell
-    kappa = np.clip(polyline_curvature(pts), -1.0, 1.0)
-    kappa = np.where(valid, kappa, 0.0)
+    kappa = polyline_curvature(pts)
+    np.clip(kappa, -1.0, 1.0, out=kappa)
+    np.copyto(kappa, 0.0, where=~valid)
     sample_along = paths.spacing_m * np.arange(pts.shape[1])
     cell_of_sample = np.floor(sample_along / cs + 1e-9).astype(np.int64)
     first_in_cell = np.ones(len(cell_of_sample), dtype=bool)
     first_in_cell[1:] = cell_of_sample[1:] != cell_of_sample[:-1]
     use = first_in_cell & (cell_of_sample < n_a)
     cells = cell_of_sample[use]
+    used = kappa if use.all() else kappa[:, use]
     if np.array_equal(cells, np.arange(len(cells))):  # one sample per cell from the first (1 m points, 1 m cells)
-        raster[:, RasterChannel.CURVATURE, : len(cells), :] = kappa[:, use, None].astype(np.float32)
+        raster[:, RasterChannel.CURVATURE, : len(cells), :] = used[:, :, None]  # the float32 cast of astype
     else:
-        raster[:, RasterChannel.CURVATURE, cells, :] = kappa[:, use, None].astype(np.float32)
+        raster[:, RasterChannel.CURVATURE, cells, :] = used[:, :, None]
 
-    # path bounding boxes, for cheap prefilters: (P, 2) min and max over valid points (a prefix of >= 2)
-    pmin = np.where(valid[..., None], pts, np.inf).min(axis=1)
-    pmax = np.where(valid[..., None], pts, -np.inf).max(axis=1)
+    # path bounding boxes, for cheap prefilters: (P, 2) min and max over valid points (a prefix of >= 2); the
+    # masked reduction only for the paths with padding
+    pmin, pmax = pts.min(axis=1), pts.max(axis=1)
+    short = np.flatnonzero(~valid[:, -1])
+    if len(short):
+        vs = valid[short, :, None]
+        pmin[short] = np.where(vs, pts[short], np.inf).min(axis=1)
+        pmax[short] = np.where(vs, pts[short], -np.inf).max(axis=1)
     half_cross = 0.5 * n_c * cs
 
     # neighbours: project the centres of those near the path onto it
@@ -247,9 +273,13 @@ def path_rasters(
             ea = np.abs(half_l * np.cos(d)) + np.abs(half_w * np.sin(d))
             ec = np.abs(half_l * np.sin(d)) + np.abs(half_w * np.cos(d))
             speed = neighbors.speed[paths.actor[p_idx], k_idx]
-            path_i = p_idx.astype(np.int64)
-            for ch, val in ((RasterChannel.ACTOR_OCCUPANCY, np.ones_like(a)), (RasterChannel.ACTOR_SPEED, speed)):
-                _paint(raster, cfg, np.full(len(a), ch, np.int64), path_i, a - ea, a + ea, c - ec, c + ec, val)
+            occ = np.full(len(a), RasterChannel.ACTOR_OCCUPANCY, np.int64)
+            flat, box = _box_cells(raster.shape, cfg, occ, p_idx.astype(np.int64), a - ea, a + ea, c - ec, c + ec)
+            if len(flat):  # the same cells in both channels: occupancy 1, speed the maximum over the actors
+                out = raster.reshape(-1)
+                out[flat] = 1.0
+                np.maximum.at(out, flat + (RasterChannel.ACTOR_SPEED - RasterChannel.ACTOR_OCCUPANCY) * n_a * n_c,
+                              speed[box].astype(np.float32))  # fmt: skip
 
     # stop and yield signs: path-frame bounding box of the stop-line polygon
     if len(controls.sign_polygons):
@@ -273,7 +303,6 @@ def path_rasters(
                 proj.along_m.max(axis=1),
                 proj.cross_m.min(axis=1),
                 proj.cross_m.max(axis=1),
-                np.ones(len(p_idx)),
             )
 
     # traffic lights
@@ -314,7 +343,6 @@ def path_rasters(
                 at,
                 np.full(len(at), -half),
                 np.full(len(at), half - 1e-9),
-                np.ones(len(at)),
             )
         if len(controls.free_lights):
             pos = np.stack([controls.lights[g].position for g in controls.free_lights])  # (G', 2)
@@ -332,6 +360,5 @@ def path_rasters(
                 at,
                 np.full(len(at), -half),
                 np.full(len(at), half - 1e-9),
-                np.ones(len(at)),
             )
     return raster
