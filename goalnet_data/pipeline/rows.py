@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from goalnet_data.config import MapContextConfig
 from goalnet_data.features import FrameFeatures
 from goalnet_data.geometry.transforms import actor_from_world, wrap_angle
+from goalnet_data.goals import GoalPaths
 from goalnet_data.map_context import MapContextBuilder, quantize
 from goalnet_data.scene.categories import AgentCategory
 from goalnet_data.scene.scene import Scene
@@ -21,7 +22,6 @@ from goalnet_data.shards.tensors import (
     numeric_array,
     ragged_tensor,
     string_array,
-    string_lists,
 )
 
 _F32 = pa.float32()
@@ -31,6 +31,18 @@ def _rotate(vec: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.fl
     """World vectors (A, 2) into the actor frame of headings (A,)."""
     c, s = np.cos(yaw), np.sin(yaw)
     return np.stack([c * vec[:, 0] + s * vec[:, 1], -s * vec[:, 0] + c * vec[:, 1]], axis=-1)
+
+
+def _goal_lane_ids(goals: GoalPaths, scene: Scene) -> pa.Array:
+    """``list<string>`` of each goal path's lane ids: ``string_lists`` of ``lane_ids_of`` without a list per path.
+
+    The lists' offsets are the paths' lane CSR offsets rebased to 0, so the array is the one ``string_lists``
+    makes from the per-path lists (tested).
+    """
+    offsets = goals.lane_offsets - goals.lane_offsets[0]
+    ids = scene.lanes.lane_ids
+    flat = [ids[i] for i in goals.lane_index[goals.lane_offsets[0] : goals.lane_offsets[-1]].tolist()]
+    return pa.ListArray.from_arrays(numeric_array(offsets, pa.int32()), string_array(flat))
 
 
 _MAP_FIELDS = ("lanes", "stop_lines", "traffic_lights", "crosswalks", "drivable_areas")
@@ -92,7 +104,7 @@ def feature_rows(
     fut_ok = f.future_valid
     last = f.future_xy[:, -1] - st.xy
     displacement = np.where(fut_ok[:, -1], np.hypot(last[:, 0], last[:, 1]), 0.0)
-    lane_ids = string_lists([g.lane_ids_of(p, scene.lanes) for p in range(g.num_paths)])
+    lane_ids = _goal_lane_ids(g, scene)
     names = [AgentCategory(int(c)).name for c in tracks.category[f.agents]]
     po = g.path_offsets
     nb_hist = actor_from_world(f.neighbors_history_xy.reshape(n, -1, 2), pose).reshape(f.neighbors_history_xy.shape)

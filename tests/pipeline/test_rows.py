@@ -59,3 +59,25 @@ def test_scenes_sharing_a_maps_polygons_share_its_builder() -> None:
     cfg = MapContextConfig()
     R._BUILDERS.clear()
     assert R.map_context_builder(second, cfg) is R.map_context_builder(first, cfg)
+
+
+def test_goal_lane_ids_equal_the_per_path_lists() -> None:
+    """The flat construction of ``goal_lane_ids`` is the array ``string_lists`` makes from ``lane_ids_of``."""
+    import numpy as np
+
+    from goalnet_data.goals import propose_goals
+    from goalnet_data.shards.tensors import string_lists
+
+    scene = toy_scene(num_agents=8, num_frames=4)
+    tracks = scene.tracks
+    xy, yaw = tracks.xy()[:, 0], tracks.yaw[:, 0]
+    for sel in (np.arange(len(xy)), np.arange(0), np.arange(3)):
+        goals, _ = propose_goals(scene.lanes, xy[sel], yaw[sel])
+        got = R._goal_lane_ids(goals, scene)
+        want = string_lists([goals.lane_ids_of(p, scene.lanes) for p in range(goals.num_paths)])
+        assert got.equals(want) and got.type == want.type
+        assert [b.to_pybytes() if b else None for b in got.buffers()] == [
+            b.to_pybytes() if b else None for b in want.buffers()
+        ]
+        if len(sel) == len(xy):
+            assert goals.num_paths > len(sel)  # some actors have several paths
