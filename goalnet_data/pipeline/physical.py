@@ -50,23 +50,25 @@ def _leaf_row(arr: pa.Array, leaf: int) -> int:
 
 
 def _all_finite(v: NDArray[np.floating], inf_allowed: bool) -> bool:
-    """Whether every value is finite (``+inf`` passes with ``inf_allowed``): two reductions, no temporaries.
+    """Whether every value is finite (``+inf`` passes with ``inf_allowed``).
 
-    ``min`` and ``max`` propagate NaN, and -inf / +inf are the extremes, so the extremes alone decide.
+    ``isfinite(...).all()`` decides the common case in one SIMD pass (on 60 MB of float32 it measured 14-18 ms
+    against 24 ms for a min/max pair, and chunking did not help); only a column holding an infinity takes a
+    second pass.
     """
-    if v.size == 0:
+    if np.isfinite(v).all():
         return True
-    lo, hi = v.min(), v.max()
-    if inf_allowed:  # no NaN (min propagates it) and no -inf (it would be the min); +inf may be anywhere
-        return not bool(np.isnan(lo) or lo == -np.inf)
-    return bool(np.isfinite(lo) and np.isfinite(hi))
+    if not inf_allowed:
+        return False
+    return bool((np.isfinite(v) | (v == np.inf)).all())
 
 
 def _first_nonfinite(array: pa.Array | pa.ChunkedArray, inf_allowed: bool) -> tuple[int, float] | None:
     """(row, value) of the first NaN / inf leaf of a float column (``+inf`` passes with ``inf_allowed``), or None.
 
-    Chunk by chunk, the all-finite case with two reductions (:func:`_all_finite`); the elementwise search and the
-    row map only for a failing chunk: the check runs on every row of a build.
+    Chunk by chunk, values read from the buffers (no pandas), the all-finite case in one pass
+    (:func:`_all_finite`); the elementwise search and the row map only for a failing chunk: the check runs on every
+    row of a build.
     """
     chunks = array.chunks if isinstance(array, pa.ChunkedArray) else [array]
     row0 = 0
