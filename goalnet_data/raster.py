@@ -182,21 +182,15 @@ def _paint(
     a1: Array,
     c0: Array,
     c1: Array,
-    value: Array | None = None,
 ) -> None:
-    """Max-paint path-frame boxes [a0, a1] x [c0, c1] (metres) onto ``raster`` (P, C, nA, nC).
+    """Paint 1 on the cells of path-frame boxes [a0, a1] x [c0, c1] (metres) of ``raster`` (P, C, nA, nC).
 
-    ``value`` None paints 1 (a 0/1 channel: the maximum of 0 or 1 and 1 is 1, so a plain store).
+    For the 0/1 channels: the maximum of 0 or 1 and 1 is 1, so a plain store does what ``maximum.at`` did.
     """
     if len(path) == 0:
         return
-    flat, box = _box_cells(raster.shape, cfg, channel, path, a0, a1, c0, c1)
-    if len(flat) == 0:
-        return
-    if value is None:
-        raster.reshape(-1)[flat] = 1.0
-    else:
-        np.maximum.at(raster.reshape(-1), flat, value[box].astype(np.float32))
+    flat, _ = _box_cells(raster.shape, cfg, channel, path, a0, a1, c0, c1)
+    raster.reshape(-1)[flat] = 1.0
 
 
 def path_rasters(
