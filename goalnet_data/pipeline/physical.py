@@ -43,24 +43,41 @@ def _leaf_row(arr: pa.Array, leaf: int) -> int:
         if pa.types.is_fixed_size_list(arr.type):
             rows = np.repeat(rows, arr.type.list_size)
         else:
-            rows = np.repeat(rows, np.diff(arr.offsets.to_numpy().astype(np.int64)))
+            offsets: NDArray[np.int64] = column_values(arr.offsets).astype(np.int64)
+            rows = np.repeat(rows, np.diff(offsets))
         arr = arr.flatten()
     return int(rows[leaf])
+
+
+def _all_finite(v: NDArray[np.floating], inf_allowed: bool) -> bool:
+    """Whether every value is finite (``+inf`` passes with ``inf_allowed``).
+
+    ``isfinite(...).all()`` decides the common case in one SIMD pass (on 60 MB of float32 it measured 14-18 ms
+    against 24 ms for a min/max pair, and chunking did not help); only a column holding an infinity takes a
+    second pass.
+    """
+    if np.isfinite(v).all():
+        return True
+    if not inf_allowed:
+        return False
+    return bool((np.isfinite(v) | (v == np.inf)).all())
 
 
 def _first_nonfinite(array: pa.Array | pa.ChunkedArray, inf_allowed: bool) -> tuple[int, float] | None:
     """(row, value) of the first NaN / inf leaf of a float column (``+inf`` passes with ``inf_allowed``), or None.
 
-    Chunk by chunk and without the row map (built only for a failure): the check runs on every row of a build.
+    Chunk by chunk, values read from the buffers (no pandas), the all-finite case in one pass
+    (:func:`_all_finite`); the elementwise search and the row map only for a failing chunk: the check runs on every
+    row of a build.
     """
     chunks = array.chunks if isinstance(array, pa.ChunkedArray) else [array]
     row0 = 0
     for chunk in chunks:
         v = column_values(_leaves(chunk))
-        ok = np.isfinite(v)
-        if inf_allowed:
-            ok |= v == np.inf
-        if not ok.all():
+        if not _all_finite(v, inf_allowed):
+            ok = np.isfinite(v)
+            if inf_allowed:
+                ok |= v == np.inf
             k = int(np.argmax(~ok))
             return row0 + _leaf_row(chunk, k), float(v[k])
         row0 += len(chunk)
@@ -106,7 +123,7 @@ def _leaf_values(table: pa.Table, name: str) -> NDArray[np.generic]:
 
 
 def _column(table: pa.Table, name: str) -> NDArray[np.float64]:
-    return np.asarray(column_values(table.column(name)), dtype=np.float64)
+    return np.asarray(_leaf_values(table, name), dtype=np.float64)
 
 
 def _range(

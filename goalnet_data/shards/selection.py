@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from goalnet_data.shards.tensors import bool_array, numeric_array
+from goalnet_data.shards.tensors import bool_array, column_values, numeric_array
 
 MIN_EVAL_DISPLACEMENT_M = 1.0
 """App. B.1: evaluation drops actors that move less than 1 m over the 6 s horizon."""
@@ -55,4 +55,11 @@ def count_selected(table: pa.Table | pa.RecordBatch, selection: Selection) -> in
     """Rows of ``table`` the selection keeps."""
     if table.num_rows == 0:
         return 0
+    cols = {name: table.column(name) for name in SELECTION_COLUMNS}
+    if selection is not Selection.ALL and not any(c.null_count for c in cols.values()):  # numpy: no pa.scalar,
+        keep = column_values(cols["has_full_future"]) & ~column_values(cols["is_parked"])  # which imports pandas
+        keep &= column_values(cols["label_valid"])
+        if selection is Selection.EVAL:
+            keep &= column_values(cols["future_displacement_m"]) >= MIN_EVAL_DISPLACEMENT_M
+        return int(np.count_nonzero(keep))
     return int(pc.sum(selection_mask(table, selection)).as_py() or 0)
