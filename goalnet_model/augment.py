@@ -1,4 +1,4 @@
-"""Training-time augmentation: the observation noise of annotated (real) tracks on clean synthetic rows.
+"""Training-time augmentation: annotated-track noise on clean synthetic rows, and BEV variation (:func:`bev_augment`).
 
 Not in the paper. Synthetic tracks are exact, so the finite-difference velocity and acceleration a row carries
 (``goalnet_data.kinematics``: backward differences over 0.5 s at 2 Hz) are the simulator's true state, and a
@@ -20,11 +20,14 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from goalnet_data.geometry.frenet import path_from_world_rows
 from goalnet_model.batch import Batch
+from goalnet_model.config import BevChannel
 
 DT_S = 0.5
 """History and future step (2 Hz)."""
@@ -113,3 +116,115 @@ def with_state_change(batch: Batch, history: torch.Tensor, dv: torch.Tensor, da:
         rollout_xy=rollout,
         goal_rollouts_ac=goal_rollouts,
     )
+
+
+# --- BEV raster augmentation (the baselines' input, App. B.2) --------------------------------------------------
+
+BEV_DROP_GROUPS: dict[str, tuple[int, ...]] = {
+    "lanes": (
+        BevChannel.VEHICLE_LANE,
+        BevChannel.LANE_COS,
+        BevChannel.LANE_SIN,
+        BevChannel.INTERSECTION_LANE,
+        BevChannel.BIKE_LANE,
+    ),
+    "areas": (BevChannel.CROSSWALK, BevChannel.DRIVABLE_AREA),
+    "controls": (
+        BevChannel.STOP_LINE,
+        BevChannel.STOP_SIGN,
+        BevChannel.YIELD_SIGN,
+        BevChannel.RED_LIGHT,
+        BevChannel.YELLOW_LIGHT,
+        BevChannel.GREEN_LIGHT,
+        BevChannel.LIGHT,
+    ),
+    "neighbours": (BevChannel.NEIGHBOR_BOX, BevChannel.NEIGHBOR_SPEED, BevChannel.NEIGHBOR_HISTORY),
+}
+"""Channel groups :func:`bev_augment` drops as a whole (the target's own history and box are never dropped)."""
+
+_LANE_MASKS = (BevChannel.VEHICLE_LANE, BevChannel.INTERSECTION_LANE, BevChannel.BIKE_LANE)
+_NEIGHBOR_CHANNELS = list(BEV_DROP_GROUPS["neighbours"])
+
+
+def bev_augment(
+    batch: Batch,
+    group_dropout: float,
+    lane_dilation: float,
+    neighbor_drop: float,
+    generator: torch.Generator,
+) -> Batch:
+    """A copy of ``batch`` whose map-context BEV raster is perturbed as a map or a tracker of another source would.
+
+    Not in the paper. The raster's statistics differ between sources (real nuScenes-mini draws more lane,
+    intersection-lane and neighbour pixels than the synthetic worlds, and no stop line, sign or light pixel;
+    ``results/realism/transfer.md``), so the baselines are trained on rasters that vary in those ways:
+
+    - ``group_dropout``: per row, each group of :data:`BEV_DROP_GROUPS` is set to 0 with this probability;
+    - ``lane_dilation``: per row, with this probability, the lane layers are drawn 2 px thick instead of 1
+      (a 2 x 2 dilation of the lane masks; the new pixels take the lane direction of the lane pixel they grew from);
+    - ``neighbor_drop``: per row, every connected blob of neighbour pixels (a box with its history; boxes that
+      touch form one blob) is removed with this probability, as a tracker that misses actors.
+
+    Args:
+        batch: a CPU training batch with a map-context raster (``BevConfig.map_context``).
+        group_dropout: probability of dropping each channel group of a row, in [0, 1].
+        lane_dilation: probability of a row's lanes drawn 2 px thick, in [0, 1].
+        neighbor_drop: probability of removing each neighbour blob, in [0, 1] (all three 0 returns ``batch``).
+        generator: the random source (seeded by the caller, so a run is deterministic).
+
+    Raises:
+        ValueError: a probability is outside [0, 1], or the batch has no map-context raster.
+    """
+    probs = {"group_dropout": group_dropout, "lane_dilation": lane_dilation, "neighbor_drop": neighbor_drop}
+    for name, p in probs.items():
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"bev_augment: {name} must be in [0, 1], got {p}")
+    if not any(probs.values()):
+        return batch
+    if batch.bev is None or batch.bev.shape[1] != len(BevChannel):
+        raise ValueError("bev_augment: needs the map-context BEV raster (BevConfig.map_context = True)")
+    bev = batch.bev.clone()
+    b = len(bev)
+    if group_dropout > 0:
+        drop = torch.rand((b, len(BEV_DROP_GROUPS)), generator=generator) < group_dropout  # (B, G)
+        for g, channels in enumerate(BEV_DROP_GROUPS.values()):
+            bev[:, list(channels)] *= (~drop[:, g]).to(bev.dtype)[:, None, None, None]
+    if lane_dilation > 0:
+        rows = torch.nonzero(torch.rand(b, generator=generator) < lane_dilation).flatten()
+        if len(rows):
+            bev[rows] = _dilate_lanes(bev[rows])
+    if neighbor_drop > 0:
+        bev = _drop_neighbors(bev, neighbor_drop, generator)
+    return dataclasses.replace(batch, bev=bev)
+
+
+def _dilate_lanes(bev: torch.Tensor) -> torch.Tensor:
+    """(R, C, P, P) rasters with the lane masks dilated by a 2 x 2 kernel and the direction carried along."""
+    out = bev.clone()
+    p = bev.shape[-1]
+    padded = F.pad(bev, (0, 1, 0, 1))  # (R, C, P + 1, P + 1): out (r, c) = max of in (r..r+1, c..c+1): grows up-left
+    for ch in _LANE_MASKS:
+        out[:, ch] = F.max_pool2d(padded[:, ch : ch + 1], 2, stride=1)[:, 0]
+    # direction: from the vehicle-lane pixel the new one grew from (the first lane pixel of its 2 x 2 window)
+    lane = padded[:, BevChannel.VEHICLE_LANE : BevChannel.VEHICLE_LANE + 1]
+    _, idx = F.max_pool2d(lane, 2, stride=1, return_indices=True)
+    new = (bev[:, BevChannel.VEHICLE_LANE] == 0) & (out[:, BevChannel.VEHICLE_LANE] > 0)  # (R, P, P)
+    for ch in (BevChannel.LANE_COS, BevChannel.LANE_SIN):
+        src = padded[:, ch].flatten(1).gather(1, idx[:, 0].flatten(1)).view(-1, p, p)
+        out[:, ch] = torch.where(new, src, bev[:, ch])
+    return out
+
+
+def _drop_neighbors(bev: torch.Tensor, prob: float, generator: torch.Generator) -> torch.Tensor:
+    """(B, C, P, P) rasters with each 8-connected blob of neighbour pixels removed with probability ``prob``."""
+    occupied = (bev[:, _NEIGHBOR_CHANNELS] != 0).any(1).numpy().astype(np.uint8)  # (B, P, P)
+    for r in range(len(bev)):
+        count, labels = cv2.connectedComponents(occupied[r], connectivity=8)
+        if count <= 1:
+            continue
+        gone = torch.rand(count - 1, generator=generator) < prob  # label 0 is the background
+        if not gone.any():
+            continue
+        keep = torch.from_numpy(np.concatenate([[True], ~gone.numpy()])[labels])  # (P, P)
+        bev[r, _NEIGHBOR_CHANNELS] *= keep.to(bev.dtype)
+    return bev

@@ -117,6 +117,26 @@ def train_parser() -> argparse.ArgumentParser:
         help="training augmentation: noise (m/s^2, per axis) on the row acceleration, rollouts recomputed "
         "(default: TrainConfig's)",
     )
+    p.add_argument(
+        "--bev-group-dropout",
+        type=float,
+        default=None,
+        help="BEV baselines' training augmentation: probability of zeroing each lane / area / control / neighbour "
+        "channel group of a row (default: TrainConfig's)",
+    )
+    p.add_argument(
+        "--bev-lane-dilation",
+        type=float,
+        default=None,
+        help="BEV augmentation: probability of drawing a row's lanes 2 px thick (default: TrainConfig's)",
+    )
+    p.add_argument(
+        "--bev-neighbor-drop",
+        type=float,
+        default=None,
+        help="BEV augmentation: probability of removing each neighbour from a row's raster (default: TrainConfig's)",
+    )
+    p.add_argument("--weight-decay", type=float, default=None, help="AdamW weight decay (default: TrainConfig's)")
     p.add_argument("--covernet-epsilon", type=float, default=2.0, help="CoverNet coverage tolerance, m")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -149,6 +169,14 @@ def _train(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, observation_noise_m=args.observation_noise)
     if args.acceleration_noise is not None:
         cfg = dataclasses.replace(cfg, acceleration_noise_mps2=args.acceleration_noise)
+    for flag, field in (
+        ("bev_group_dropout", "bev_group_dropout"),
+        ("bev_lane_dilation", "bev_lane_dilation"),
+        ("bev_neighbor_drop", "bev_neighbor_drop"),
+        ("weight_decay", "weight_decay"),
+    ):
+        if getattr(args, flag) is not None:
+            cfg = dataclasses.replace(cfg, **{field: getattr(args, flag)})
     try:
         metrics = train(
             args.shards,

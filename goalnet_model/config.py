@@ -229,6 +229,13 @@ class TrainConfig:
             recomputed (:func:`goalnet_model.augment.acceleration_noise`; positions and velocity unchanged).
             On real nuScenes-mini the row acceleration does not predict the future while on synthetic worlds it
             does; the default is chosen in ``results/realism/transfer.md``. 0: off.
+        bev_group_dropout: BEV baselines only, training-time augmentation (not in the paper): probability that a
+            training row's lane, area, control or neighbour channel group is set to 0 (each group independently;
+            :func:`goalnet_model.augment.bev_augment`). 0: off.
+        bev_lane_dilation: BEV baselines only, augmentation: probability that a training row's lane layers are
+            drawn 2 px thick (a 2 x 2 dilation). 0: off.
+        bev_neighbor_drop: BEV baselines only, augmentation: probability that each neighbour (a connected blob
+            of neighbour box / history pixels) is removed from a training row's raster. 0: off.
     """
 
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
@@ -249,6 +256,9 @@ class TrainConfig:
     cache_mb: int = 2048
     observation_noise_m: float = 0.0
     acceleration_noise_mps2: float = 0.0
+    bev_group_dropout: float = 0.0
+    bev_lane_dilation: float = 0.0
+    bev_neighbor_drop: float = 0.0
 
     def __post_init__(self) -> None:
         """Check ranges."""
@@ -258,6 +268,9 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig: acceleration_noise_mps2 must be in [0, 50] m/s^2, got {self.acceleration_noise_mps2}"
             )
+        for name in ("bev_group_dropout", "bev_lane_dilation", "bev_neighbor_drop"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"TrainConfig: {name} must be a probability in [0, 1], got {getattr(self, name)}")
         if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0 or self.max_steps < 0 or self.val_every < 0:
             raise ValueError(f"TrainConfig: epochs, batch_size >= 1, lr > 0, max_steps, val_every >= 0: {self}")
         if not 0.0 <= self.val_fraction < 1.0 or self.num_workers < 0 or self.shuffle_buffer < 1:

@@ -29,7 +29,7 @@ from goalnet_data.errors import GoalnetError
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.shards.tensors import to_numpy
-from goalnet_model.augment import acceleration_noise, observation_noise
+from goalnet_model.augment import acceleration_noise, bev_augment, observation_noise
 from goalnet_model.batch import Batch
 from goalnet_model.checkpoint import CheckpointMeta, load_checkpoint, save_checkpoint
 from goalnet_model.config import ModelKind, TrainConfig
@@ -321,6 +321,10 @@ def _train(
             if batch is not None:  # a rank out of data still joins the step's reduction, with 0 rows
                 batch = observation_noise(batch, cfg.observation_noise_m, noise_rng)
                 batch = acceleration_noise(batch, cfg.acceleration_noise_mps2, noise_rng)
+                if bev is not None:  # the BEV baselines' raster (no draws when the three probabilities are 0)
+                    batch = bev_augment(
+                        batch, cfg.bev_group_dropout, cfg.bev_lane_dilation, cfg.bev_neighbor_drop, noise_rng
+                    )
                 loss = loss_step(batch.to(device))
                 loss.backward()
                 rows, loss_value = len(batch), float(loss.detach())
