@@ -60,7 +60,12 @@ class BevEncoder(nn.Module):
         if batch.bev is None:
             raise ValueError("BevEncoder: the batch has no BEV raster (build the loader with bev=...)")
         x = self.cnn(batch.bev).flatten(1)  # (B, 2c * 16)
+        p = self.cfg.bev_dropout
+        if p > 0:  # functional, so the module and its state-dict keys are those of the model without dropout
+            x = F.dropout(x, p, self.training)
         out: Tensor = self.head(torch.cat([x, state_features(batch, self.cfg.input_scale_m)], dim=-1))  # (B, F)
+        if p > 0:
+            out = F.dropout(out, p, self.training)
         return out
 
 

@@ -136,6 +136,9 @@ def train_parser() -> argparse.ArgumentParser:
         default=None,
         help="BEV augmentation: probability of removing each neighbour from a row's raster (default: TrainConfig's)",
     )
+    p.add_argument(
+        "--bev-dropout", type=float, default=0.0, help="BEV baselines: dropout on the encoder's features (default 0)"
+    )
     p.add_argument("--weight-decay", type=float, default=None, help="AdamW weight decay (default: TrainConfig's)")
     p.add_argument("--covernet-epsilon", type=float, default=2.0, help="CoverNet coverage tolerance, m")
     group = p.add_mutually_exclusive_group()
@@ -152,6 +155,7 @@ def _train(args: argparse.Namespace) -> int:
         temporal_modes=args.temporal_modes,
         hidden=args.hidden,
         covernet_epsilon_m=args.covernet_epsilon,
+        bev_dropout=args.bev_dropout,
     )
     cfg = TrainConfig(
         model=model,

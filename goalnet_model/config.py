@@ -139,6 +139,8 @@ class ModelConfig:
             frame instead of its path frame: the edge carries the rollout in the actor frame and the goal path
             (every 8th point, actor frame), and the goal modes regress actor-frame trajectories.
         bev: the baselines' raster.
+        bev_dropout: BEV baselines only (not in the paper): dropout probability on the BEV encoder's pooled CNN
+            features and its MLP output during training (regularisation; 0: off, the model as before).
     """
 
     kind: ModelKind = ModelKind.GOALNET
@@ -159,9 +161,12 @@ class ModelConfig:
     rollout_edges: bool = True
     path_frame: bool = True
     bev: BevConfig = dataclasses.field(default_factory=BevConfig)
+    bev_dropout: float = 0.0
 
     def __post_init__(self) -> None:
         """Check ranges."""
+        if not 0.0 <= self.bev_dropout < 1.0:
+            raise ValueError(f"ModelConfig: bev_dropout must be in [0, 1), got {self.bev_dropout}")
         if self.temporal_modes < 1 or self.hidden < 1 or self.cnn_channels < 1 or self.pool_along < 1:
             raise ValueError(f"ModelConfig: temporal_modes, hidden, cnn_channels, pool_along >= 1 required: {self}")
         if not self.cross_track_weight > 0 or self.mtp_modes < 1 or self.num_anchors < 1:

@@ -128,3 +128,19 @@ def test_bev_augmented_training_is_deterministic_and_changes_training(toy_shards
         weights.append(load_checkpoint(tmp_path / name)[1]["model"])
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
     assert any(not torch.equal(weights[0][k], weights[2][k]) for k in weights[0]), "the augmentation changes training"
+
+
+def test_bev_dropout_acts_in_training_only_and_keeps_the_weights_layout(batch: Batch) -> None:
+    from goalnet_model.models import build_model
+
+    torch.manual_seed(0)
+    plain = build_model(ModelConfig(kind=ModelKind.MTP))
+    dropped = build_model(ModelConfig(kind=ModelKind.MTP, bev_dropout=0.5))
+    dropped.load_state_dict(plain.state_dict())  # strict: the same keys and shapes
+    plain.eval(), dropped.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(dropped.predict(batch).trajectories, plain.predict(batch).trajectories)
+        dropped.train()
+        assert not torch.allclose(dropped.predict(batch).trajectories, plain.predict(batch).trajectories)
+    with pytest.raises(ValueError, match="bev_dropout"):
+        ModelConfig(bev_dropout=1.0)
