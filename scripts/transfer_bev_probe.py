@@ -39,6 +39,7 @@ from goalnet_model.predictor import Predictor, constant_speed_base
 C = BevChannel
 GROUPS: dict[str, tuple[int, ...]] = {
     "lanes": (C.VEHICLE_LANE, C.LANE_COS, C.LANE_SIN, C.INTERSECTION_LANE, C.BIKE_LANE),
+    "intersection": (C.INTERSECTION_LANE,),
     "areas": (C.CROSSWALK, C.DRIVABLE_AREA),
     "controls": (C.STOP_LINE, C.STOP_SIGN, C.YIELD_SIGN, C.RED_LIGHT, C.YELLOW_LIGHT, C.GREEN_LIGHT, C.LIGHT),
     "neighbours": (C.NEIGHBOR_BOX, C.NEIGHBOR_SPEED, C.NEIGHBOR_HISTORY),
@@ -76,7 +77,7 @@ def intervene(batch: Batch, name: str, perm: torch.Tensor) -> Batch:
     return dataclasses.replace(batch, bev=bev)
 
 
-def collect(shards: str, runs: dict[str, Predictor], bev_cfg: Any) -> dict[str, Any]:
+def collect(shards: str, runs: dict[str, Predictor], bev_cfg: Any, interventions: list[str]) -> dict[str, Any]:
     """Per-row arrays: CV ADE, and per run and intervention the top-mode ADE, min-K ADE, probability, offset."""
     out: dict[str, list[np.ndarray[Any, Any]]] = {}
     channel_sum = None
@@ -99,7 +100,7 @@ def collect(shards: str, runs: dict[str, Predictor], bev_cfg: Any) -> dict[str, 
             put("gt_dx6", fut[:, -1, 0] - base[:, -1, 0])
             perm = torch.randperm(len(batch), generator=gen)
             for rname, model in runs.items():
-                for iv in INTERVENTIONS:
+                for iv in interventions:
                     p = model.predict(intervene(batch, iv, perm))
                     probs = p.probabilities.double()
                     order = rank_modes(probs.numpy(), p.mode_valid.numpy())[:, 0]
@@ -125,8 +126,12 @@ def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--shards", action="append", required=True, help="NAME=DIR")
     p.add_argument("--run", action="append", required=True, help="NAME=RUN_DIR (a BEV model)")
+    p.add_argument("--only", default=None, help="comma-separated interventions (default: all of them)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args()
+    interventions = args.only.split(",") if args.only else list(INTERVENTIONS)
+    if set(interventions) - set(INTERVENTIONS):
+        raise SystemExit(f"unknown interventions {sorted(set(interventions) - set(INTERVENTIONS))}")
     torch.set_num_threads(1)
     runs: dict[str, Predictor] = {}
     bev_cfg = None
@@ -143,7 +148,7 @@ def main() -> int:
             raise SystemExit(f"{path}: a different BEV configuration than the first run's")
         bev_cfg = meta.config.model.bev
     summary: dict[str, Any] = {}
-    data = {name: collect(path, runs, bev_cfg) for name, path in (s.split("=", 1) for s in args.shards)}
+    data = {name: collect(path, runs, bev_cfg, interventions) for name, path in (s.split("=", 1) for s in args.shards)}
     for dname, d in data.items():
         print(f"\n## {dname}: {len(d['cv_ade'])} eval rows, constant velocity min_1 ADE {d['cv_ade'].mean():.2f}\n")
         fast = d["speed"] >= FAST_MPS
@@ -154,7 +159,7 @@ def main() -> int:
               f"| top along-track offset at 6 s, m | >= {FAST_MPS:g} m/s: min_1 ADE | along-track offset |")
         print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
         for rname in runs:
-            for iv in INTERVENTIONS:
+            for iv in interventions:
                 k = f"{rname}|{iv}"
                 vals = {m: float(d[f"{k}|{m}"].mean()) for m in ("ade", "minK", "prob", "offset6", "shorter", "dx6")}
                 vals["fast_ade"] = float(d[f"{k}|ade"][fast].mean())

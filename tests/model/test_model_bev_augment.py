@@ -144,3 +144,20 @@ def test_bev_dropout_acts_in_training_only_and_keeps_the_weights_layout(batch: B
         assert not torch.allclose(dropped.predict(batch).trajectories, plain.predict(batch).trajectories)
     with pytest.raises(ValueError, match="bev_dropout"):
         ModelConfig(bev_dropout=1.0)
+
+
+def test_bev_settings_leave_goalnet_training_unchanged(toy_shards: Path, tmp_path: Path) -> None:
+    """The experiment's [train] / [model] sections are shared by every model: GoalNet reads no BEV raster."""
+    from goalnet_model.checkpoint import load_checkpoint
+    from goalnet_model.train import train
+
+    plain = TrainConfig(epochs=1, max_steps=2, batch_size=32, cache_mb=0)
+    bev = dataclasses.replace(
+        plain, model=ModelConfig(bev_dropout=0.3), bev_group_dropout=0.5, bev_lane_dilation=0.5, bev_neighbor_drop=0.5
+    )
+    weights = []
+    for name, cfg in (("plain", plain), ("bev", bev)):
+        train(str(toy_shards), tmp_path / name, cfg, device_name="cpu", progress=False)
+        weights.append(load_checkpoint(tmp_path / name)[1]["model"])
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
