@@ -12,6 +12,8 @@
 # PIPELINE: pipeline name or TOML file passed as --pipeline to both builds (default: goalnet-paper), e.g. one with
 #   [kinematics] acceleration_fit_s; BATCH_SIZE / LR override the training batch (32) and learning rate (3e-3):
 #   the cheap setting of results/realism/transfer.md is EPOCHS=8, BATCH_SIZE=64, LR=2e-3.
+# MTP_FLAGS: extra goalnet-train flags for the MTP runs only, e.g. the experiment's BEV augmentation
+#   MTP_FLAGS="--bev-group-dropout 0.2 --bev-lane-dilation 0.5 --bev-neighbor-drop 0.2".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-/tmp/goalnet-realism-transfer}
@@ -24,6 +26,7 @@ GENERATOR_REPO=${GENERATOR_REPO:-$PWD}
 PIPELINE=${PIPELINE:-goalnet-paper}
 BATCH_SIZE=${BATCH_SIZE:-32}
 LR=${LR:-3e-3}
+MTP_FLAGS=${MTP_FLAGS:-}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 mkdir -p "$WORK"
 WORK=$(cd "$WORK" && pwd)  # absolute: the generator may run in another checkout
@@ -43,8 +46,10 @@ for seed in $SEEDS; do
   start=$SECONDS
   pids=()
   for model in goalnet mtp; do
+    extra=()
+    [ "$model" = mtp ] && [ -n "$MTP_FLAGS" ] && read -r -a extra <<< "$MTP_FLAGS"
     train --quiet --threads 1 --shards "$WORK/grid" --out "$WORK/run-$model-s$seed" --model "$model" \
-      --epochs "$EPOCHS" --batch-size "$BATCH_SIZE" --lr "$LR" --seed "$seed" --acceleration-noise "$ACC_NOISE" --overwrite \
+      --epochs "$EPOCHS" --batch-size "$BATCH_SIZE" --lr "$LR" --seed "$seed" --acceleration-noise "$ACC_NOISE" --overwrite "${extra[@]}" \
       > "$WORK/train-$model-s$seed.txt" &
     pids+=($!)
   done
