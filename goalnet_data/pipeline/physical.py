@@ -15,7 +15,7 @@ and value, and the build skips and records that scene like any other bad input.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pyarrow as pa
@@ -74,7 +74,7 @@ def _first_nonfinite(array: pa.Array | pa.ChunkedArray, inf_allowed: bool) -> tu
     row0 = 0
     for chunk in chunks:
         v = column_values(_leaves(chunk))
-        if not _all_finite(v, inf_allowed):
+        if not _all_finite(cast(NDArray[np.floating[Any]], v), inf_allowed):
             ok = np.isfinite(v)
             if inf_allowed:
                 ok |= v == np.inf

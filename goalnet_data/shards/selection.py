@@ -12,6 +12,7 @@ import enum
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+from numpy.typing import NDArray
 
 from goalnet_data.shards.tensors import bool_array, column_values, numeric_array
 
@@ -57,9 +58,14 @@ def count_selected(table: pa.Table | pa.RecordBatch, selection: Selection) -> in
         return 0
     cols = {name: table.column(name) for name in SELECTION_COLUMNS}
     if selection is not Selection.ALL and not any(c.null_count for c in cols.values()):  # numpy: no pa.scalar,
-        keep = column_values(cols["has_full_future"]) & ~column_values(cols["is_parked"])  # which imports pandas
-        keep &= column_values(cols["label_valid"])
+        keep = _bools(cols["has_full_future"]) & ~_bools(cols["is_parked"])  # which imports pandas
+        keep &= _bools(cols["label_valid"])
         if selection is Selection.EVAL:
-            keep &= column_values(cols["future_displacement_m"]) >= MIN_EVAL_DISPLACEMENT_M
+            displacement = np.asarray(column_values(cols["future_displacement_m"]), dtype=np.float64)
+            keep &= displacement >= MIN_EVAL_DISPLACEMENT_M
         return int(np.count_nonzero(keep))
     return int(pc.sum(selection_mask(table, selection)).as_py() or 0)
+
+
+def _bools(column: pa.Array | pa.ChunkedArray) -> NDArray[np.bool_]:
+    return np.asarray(column_values(column), dtype=bool)
