@@ -135,7 +135,7 @@ class GoalNetDataset(Dataset[Batch]):
             with self.dataset.location.filesystem.open_input_file(self.dataset.shard_path(info)) as fh:
                 flags = pa.ipc.open_file(fh, options=projection)
                 for b in range(flags.num_record_batches):
-                    rb = flags.get_batch(b)
+                    rb = self.dataset.get_batch(flags, shard, b)  # validated, errors as one line
                     keep = selection_mask(rb, self.selection)
                     scene_keep = self.scene_filter.mask(rb)
                     if scene_keep is not None:
@@ -182,7 +182,7 @@ class GoalNetDataset(Dataset[Batch]):
         if rb is not None:
             self._decoded.move_to_end(key)
             return rb
-        rb = reader.get_batch(b)
+        rb = self.dataset.get_batch(reader, shard, b)  # validated like the stream's batches
         if self.cache_batches:
             self._decoded[key] = rb
             while len(self._decoded) > self.cache_batches:

@@ -119,3 +119,23 @@ def test_items_decode_only_the_batch_columns_and_equal_the_full_rows(toy_shards:
     decoded = ds._record_batch(*(int(v) for v in ds.rows[0, :2]))
     assert set(decoded.schema.names) < set(table.schema.names)
     assert set(batch_columns(bev)) <= set(decoded.schema.names)
+
+
+
+def test_items_read_record_batches_through_the_validating_reader(toy_shards: Path) -> None:
+    """A decoded record batch that fails Arrow's full validation is a one-line DatasetIntegrityError, not a row."""
+    # bytes that are not UTF-8: Arrow's cheap checks pass them, validate(full=True) refuses them
+    bad = pa.Array.from_buffers(pa.string(), 1, [None, pa.py_buffer(np.array([0, 2], np.int32).tobytes()),
+                                                 pa.py_buffer(b"\xff\xfe")])  # fmt: skip
+    batch = pa.RecordBatch.from_arrays([bad], names=["scene_token"])
+
+    class Reader:
+        def get_batch(self, b: int) -> pa.RecordBatch:
+            return batch
+
+    ds = GoalNetDataset(str(toy_shards), selection=Selection.ALL, cache_batches=0)
+    shard = int(ds.rows[0, 0])
+    ds._reader(shard)
+    ds._projected[shard] = Reader()  # type: ignore[assignment]
+    with pytest.raises(DatasetIntegrityError, match=r"record batch \d+: cannot be read: .*"):
+        ds[0]
