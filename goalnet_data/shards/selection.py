@@ -24,8 +24,8 @@ SELECTION_COLUMNS = ("has_full_future", "is_parked", "label_valid", "future_disp
 
 
 _FALSE = bool_array(np.zeros(1, dtype=bool))[0]
-_MIN_DISPLACEMENT = numeric_array(np.array([MIN_EVAL_DISPLACEMENT_M]), pa.float64())[0]
-"""``pa.scalar(False)`` and ``pa.scalar(MIN_EVAL_DISPLACEMENT_M)``, built from buffers: ``pa.scalar`` (which
+_ZERO = numeric_array(np.zeros(1), pa.float64())[0]
+"""``pa.scalar(False)`` and ``pa.scalar(0.0)``, built from buffers: ``pa.scalar`` (which
 ``pc`` calls on a Python value) imports pandas on first use in a process (0.3-0.5 s of every build)."""
 
 
@@ -39,33 +39,34 @@ class Selection(enum.Enum):
 
 def selection_mask(table: pa.Table | pa.RecordBatch, selection: Selection) -> pa.Array:
     """Boolean mask (no nulls) of the rows a selection keeps."""
-    if selection is Selection.ALL:
-        return bool_array(np.ones(table.num_rows, dtype=bool))
-    keep = pc.and_(
-        pc.and_(table.column("has_full_future"), pc.invert(table.column("is_parked"))), table.column("label_valid")
-    )
-    if selection is Selection.EVAL:
-        keep = pc.and_(keep, pc.greater_equal(table.column("future_displacement_m"), _MIN_DISPLACEMENT))
-    out: pa.Array = pc.fill_null(keep, _FALSE)
-    if isinstance(out, pa.ChunkedArray):
-        out = out.combine_chunks()
-    return out
+    return bool_array(_keep(table, selection))
 
 
 def count_selected(table: pa.Table | pa.RecordBatch, selection: Selection) -> int:
     """Rows of ``table`` the selection keeps."""
-    if table.num_rows == 0:
-        return 0
-    cols = {name: table.column(name) for name in SELECTION_COLUMNS}
-    if selection is not Selection.ALL and not any(c.null_count for c in cols.values()):  # numpy: no pa.scalar,
-        keep = _bools(cols["has_full_future"]) & ~_bools(cols["is_parked"])  # which imports pandas
-        keep &= _bools(cols["label_valid"])
-        if selection is Selection.EVAL:
-            displacement = np.asarray(column_values(cols["future_displacement_m"]), dtype=np.float64)
-            keep &= displacement >= MIN_EVAL_DISPLACEMENT_M
-        return int(np.count_nonzero(keep))
-    return int(pc.sum(selection_mask(table, selection)).as_py() or 0)
+    return int(np.count_nonzero(_keep(table, selection)))
 
 
-def _bools(column: pa.Array | pa.ChunkedArray) -> NDArray[np.bool_]:
+def _keep(table: pa.Table | pa.RecordBatch, selection: Selection) -> NDArray[np.bool_]:
+    """The rule, in numpy from the Arrow buffers (``pa.scalar`` imports pandas); a null value drops its row."""
+    keep = np.ones(table.num_rows, dtype=bool)
+    if selection is Selection.ALL:
+        return keep
+    keep &= _flags(table.column("has_full_future"), keep)
+    keep &= ~_flags(table.column("is_parked"), keep)
+    keep &= _flags(table.column("label_valid"), keep)
+    if selection is Selection.EVAL:
+        displacement = table.column("future_displacement_m")
+        if displacement.null_count:
+            keep &= np.asarray(column_values(pc.is_valid(displacement)), dtype=bool)
+            displacement = pc.fill_null(pc.cast(displacement, pa.float64()), _ZERO)
+        keep &= np.asarray(column_values(displacement), dtype=np.float64) >= MIN_EVAL_DISPLACEMENT_M
+    return keep
+
+
+def _flags(column: pa.Array | pa.ChunkedArray, keep: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """A bool column as numpy; its null rows are cleared from ``keep`` (in place) and read as False."""
+    if column.null_count:
+        keep &= np.asarray(column_values(pc.is_valid(column)), dtype=bool)
+        column = pc.fill_null(column, _FALSE)
     return np.asarray(column_values(column), dtype=bool)
