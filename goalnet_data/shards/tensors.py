@@ -27,7 +27,9 @@ _NUMPY_OF: dict[pa.DataType, type[np.generic]] = {
 def numeric_array(values: NDArray[np.generic] | list[int] | list[float], dtype: pa.DataType) -> pa.Array:
     """1-D numbers -> an Arrow array of ``dtype`` (an int or float type; bool: :func:`bool_array`).
 
-    Values are cast like ``np.asarray(values, dtype=...)`` (the caller casts first where that matters).
+    Values are cast like ``np.asarray(values, dtype=...)``, except that, as in ``pa.array``, integers that do not
+    fit ``dtype`` raise OverflowError and floats that are not whole numbers (or not finite) raise ValueError
+    when ``dtype`` is an integer type: nothing is truncated or wrapped silently.
     """
     if dtype == pa.bool_():
         return bool_array(np.asarray(values, dtype=bool))
@@ -36,7 +38,14 @@ def numeric_array(values: NDArray[np.generic] | list[int] | list[float], dtype: 
     except KeyError:
         raise TypeError(f"numeric_array: unsupported Arrow type {dtype}") from None
     src = np.asarray(values)
-    if src.dtype != np_type and src.dtype.kind in "iub" and np.dtype(np_type).kind in "iu" and src.size:
+    if src.dtype != np_type and np.dtype(np_type).kind in "iu" and src.size:
+        if src.dtype.kind == "f":  # as pa.array: a float that is not a whole number is refused, never truncated
+            whole = np.isfinite(src) & (np.trunc(src) == src)
+            if not whole.all():
+                bad = src.reshape(-1)[int(np.argmin(whole.reshape(-1)))]
+                raise ValueError(f"numeric_array: {bad!r} is not a whole number, cannot store it as {dtype}")
+        elif src.dtype.kind not in "iub":
+            raise TypeError(f"numeric_array: cannot store {src.dtype} values as {dtype}")
         info = np.iinfo(np.dtype(np_type).str)
         lo, hi = src.min(), src.max()
         if lo < info.min or hi > info.max:

@@ -65,6 +65,21 @@ def test_integer_narrowing_is_checked_not_wrapped() -> None:
         numeric_array(np.zeros(2), pa.string())
 
 
+def test_float_to_integer_is_checked_not_truncated() -> None:
+    """Whole floats are stored as pa.array stores them; fractions, NaN and infinities are refused, not cut."""
+    whole = np.array([0.0, -3.0, 127.0])
+    assert numeric_array(whole, pa.int8()).equals(pa.array(whole.astype(np.int8), type=pa.int8()))
+    for bad in (np.array([1.0, 1.5]), np.array([np.nan]), np.array([2.0, np.inf])):
+        with pytest.raises(ValueError, match="not a whole number"):
+            numeric_array(bad, pa.int32())
+        with pytest.raises(pa.ArrowInvalid):  # the behaviour numeric_array follows
+            pa.array(bad, type=pa.int32())
+    with pytest.raises(OverflowError, match="int8"):
+        numeric_array(np.array([128.0]), pa.int8())
+    with pytest.raises(TypeError, match="cannot store"):
+        numeric_array(np.array(["1"]), pa.int32())
+
+
 def test_strings_equal_pa_array_with_unicode_and_empties() -> None:
     values = ["", "scene-0061", "é", "日本語", "a\x00b", "", "🚗" * 3]
     assert string_array(values).equals(pa.array(values, type=pa.string()))
