@@ -19,6 +19,7 @@ rollout in each goal path's frame (re-projected with the paper's operator, ends 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import cv2
 import numpy as np
@@ -33,13 +34,29 @@ DT_S = 0.5
 """History and future step (2 Hz)."""
 
 
-def observation_noise(batch: Batch, sigma_m: float, generator: torch.Generator) -> Batch:
+def observation_noise(
+    batch: Batch,
+    sigma_m: float,
+    generator: torch.Generator,
+    acceleration_fit_s: float | None = None,
+    window_s: float = DT_S,
+) -> Batch:
     """A copy of ``batch`` whose past history carries N(0, sigma_m^2) position noise and derived states follow.
+
+    The acceleration follows the estimator the shards were built with (their pipeline's
+    ``KinematicsConfig``): the second backward difference, or with ``acceleration_fit_s`` set, ``2 c`` of the
+    least-squares fit ``p ~ a + b t + c t^2`` through the valid history points of the fit's window (the
+    pipeline's rule: t - F - w / 2 <= t' <= t, at least 4 points, the earliest at most t - F + w / 2). The fit
+    is linear in the points, so its change is the fit of the noise. This is the pipeline's estimate exactly when
+    the track's frames are the history's points (2 Hz sources such as nuScenes); a row whose history cannot
+    carry the fit keeps its acceleration.
 
     Args:
         batch: a CPU training batch (actor frame).
         sigma_m: per-axis standard deviation of the position noise, metres (0 returns ``batch`` itself).
         generator: the random source (seeded by the caller, so a run is deterministic).
+        acceleration_fit_s: the shards' ``KinematicsConfig.acceleration_fit_s`` (None: backward differences).
+        window_s: the shards' ``KinematicsConfig.window_s`` (the fit window's margin).
 
     Returns:
         The augmented batch (new tensors for the changed fields; the others are shared).
@@ -56,8 +73,27 @@ def observation_noise(batch: Batch, sigma_m: float, generator: torch.Generator) 
     acc_ok = batch.state[:, 9] > 0.5
     e1, e2 = eps[:, -2], eps[:, -3]  # the points the backward differences use
     dv = torch.where(vel_ok[:, None], -e1 / DT_S, torch.zeros_like(e1))  # v' = v - e1 / dt
-    da = torch.where(acc_ok[:, None], (e2 - 2.0 * e1) / DT_S**2, torch.zeros_like(e1))  # a' = a + (e2 - 2 e1) / dt^2
+    if acceleration_fit_s is None:  # a' = a + (e2 - 2 e1) / dt^2
+        da = torch.where(acc_ok[:, None], (e2 - 2.0 * e1) / DT_S**2, torch.zeros_like(e1))
+    else:
+        fitted = _fitted_change(eps, valid, acceleration_fit_s, window_s)
+        da = torch.where(acc_ok[:, None], fitted, torch.zeros_like(e1))
     return with_state_change(batch, history, dv, da)
+
+
+def _fitted_change(eps: torch.Tensor, valid: torch.Tensor, fit_s: float, window_s: float) -> torch.Tensor:
+    """(B, 2) ``2 c`` of the least-squares quadratic through the noise ``eps`` (B, H, 2) of the fit's points."""
+    h = valid.shape[1]
+    tau = (torch.arange(h, dtype=torch.float64) - (h - 1)) * DT_S  # history times relative to now, s
+    used = valid & (tau >= -(fit_s + window_s / 2.0) - 1e-9)[None, :]
+    earliest = torch.where(used, tau[None, :], torch.full_like(tau, math.inf)[None, :]).amin(dim=1)
+    ok = (used.sum(dim=1) >= 4) & (earliest <= -fit_s + window_s / 2.0 + 1e-9)
+    x = torch.stack([torch.ones_like(tau), tau, tau * tau], dim=-1)  # (H, 3)
+    w = used.to(torch.float64)
+    xtwx = torch.einsum("hi,bh,hj->bij", x, w, x)
+    xtwx[~ok] = torch.eye(3, dtype=torch.float64)  # rows without a fit: any solvable system, result dropped
+    coef = torch.linalg.solve(xtwx, torch.einsum("hi,bh,bhk->bik", x, w, eps.to(torch.float64)))  # (B, 3, 2)
+    return torch.where(ok[:, None], 2.0 * coef[:, 2], torch.zeros_like(coef[:, 2])).to(eps.dtype)
 
 
 def acceleration_noise(batch: Batch, sigma_mps2: float, generator: torch.Generator) -> Batch:

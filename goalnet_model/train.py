@@ -26,6 +26,7 @@ import torch
 from torch import Tensor, nn
 
 from goalnet_data.errors import GoalnetError
+from goalnet_data.pipeline.config import kinematics_of
 from goalnet_data.shards import schema as S
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.shards.tensors import to_numpy
@@ -196,6 +197,8 @@ def _train(
             "resume on the data it was trained on"
         )
     bev = cfg.model.bev if cfg.model.kind.uses_bev else None
+    # the observation noise follows the estimator the shards' acceleration was made with
+    kinematics = kinematics_of(f"{shards}: manifest pipeline", dict(dataset.manifest.pipeline.config))
     local_batch = ranks.local_batch(cfg.batch_size)  # after a resume: the checkpoint's global batch
     train_stream = ShardStream(
         shards,
@@ -319,7 +322,9 @@ def _train(
             optimizer.zero_grad(set_to_none=True)
             rows, loss_value = 0, 0.0
             if batch is not None:  # a rank out of data still joins the step's reduction, with 0 rows
-                batch = observation_noise(batch, cfg.observation_noise_m, noise_rng)
+                batch = observation_noise(
+                    batch, cfg.observation_noise_m, noise_rng, kinematics.acceleration_fit_s, kinematics.window_s
+                )
                 batch = acceleration_noise(batch, cfg.acceleration_noise_mps2, noise_rng)
                 if bev is not None:  # the BEV baselines' raster (no draws when the three probabilities are 0)
                     batch = bev_augment(

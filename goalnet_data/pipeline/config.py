@@ -118,6 +118,19 @@ def _section(path: str, name: str, cls: type[Any], values: Any) -> Any:
         raise PipelineConfigError(f"{path}: [{name}]: {exc}") from None
 
 
+def kinematics_of(where: str, config: Any) -> KinematicsConfig:
+    """The ``KinematicsConfig`` of a manifest's pipeline config (``PipelineRef.config``), checked like a TOML table.
+
+    Raises:
+        PipelineConfigError: the section is not a table or holds unknown keys or invalid values.
+    """
+    features = config.get("features", {}) if isinstance(config, dict) else None
+    if not isinstance(features, dict):
+        raise PipelineConfigError(f"{where}: [features] must be a table")
+    kinematics: KinematicsConfig = _section(where, "kinematics", KinematicsConfig, features.get("kinematics", {}))
+    return kinematics
+
+
 def load_pipeline(name_or_path: str | Path | None = None) -> PipelineConfig:
     """Load a pipeline by file path or by name (``pipelines/<name>.toml``); None gives the paper's defaults.
 

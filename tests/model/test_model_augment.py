@@ -65,6 +65,36 @@ def test_states_follow_the_pipelines_backward_differences(batch: Batch) -> None:
     torch.testing.assert_close(out.rollout_xy, expected_rollout, atol=1e-4, rtol=1e-5)
 
 
+def test_fitted_acceleration_follows_the_least_squares_fit(batch: Batch) -> None:
+    """With acceleration_fit_s (pipelines/goalnet-tracked.toml) the change is 2 c of the quadratic fit's change."""
+    fit_s, window_s = 2.0, 0.5
+    out = observation_noise(batch, 0.5, torch.Generator().manual_seed(7), fit_s, window_s)
+    plain = observation_noise(batch, 0.5, torch.Generator().manual_seed(7))
+    assert torch.equal(out.history_xy, plain.history_xy)  # the same draws; only the estimator differs
+    acc_ok = batch.state[:, 9] > 0.5
+    full = batch.history_valid.all(1) & acc_ok
+    assert full.sum() > 50
+    tau = (np.arange(batch.history_xy.shape[1]) - (batch.history_xy.shape[1] - 1)) * DT_S
+    keep = tau >= -(fit_s + window_s / 2)
+
+    def two_c(h: torch.Tensor) -> np.ndarray:
+        pts = h.numpy().astype(np.float64)[:, keep]  # (B, n, 2)
+        return np.stack([2 * np.polyfit(tau[keep], pts[i], 2)[0] for i in range(len(pts))])
+
+    da = (out.state[:, 2:4] - batch.state[:, 2:4]).numpy()
+    expected = two_c(out.history_xy) - two_c(batch.history_xy)
+    np.testing.assert_allclose(da[full.numpy()], expected[full.numpy()], atol=2e-3, rtol=0)
+    assert np.all(da[~acc_ok.numpy()] == 0)
+    fitted_rms = float(np.sqrt((da[full.numpy()] ** 2).mean()))
+    second_rms = float(np.sqrt(((plain.state[:, 2:4] - batch.state[:, 2:4]).numpy()[full.numpy()] ** 2).mean()))
+    assert fitted_rms < 0.5 * second_rms  # the fit averages the noise the second difference amplifies
+    # a row whose history cannot carry the fit (fewer than 4 points in the window) keeps its acceleration
+    short = dataclasses.replace(batch, history_valid=batch.history_valid.clone())
+    short.history_valid[:, :2] = False
+    kept = observation_noise(short, 0.5, torch.Generator().manual_seed(7), fit_s, window_s)
+    assert torch.equal(kept.state[:, 2:4], short.state[:, 2:4])
+
+
 def test_goal_rollouts_reprojected_like_the_pipeline(batch: Batch) -> None:
     """With a negligible noise the re-projected path-frame rollouts equal the pipeline's stored ones."""
     out = _noisy(batch, 1e-7, 4)

@@ -1,11 +1,12 @@
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 
 from goalnet_data.map import LaneType
-from goalnet_data.pipeline.config import PipelineConfig, PipelineConfigError, load_pipeline
+from goalnet_data.pipeline.config import PipelineConfig, PipelineConfigError, kinematics_of, load_pipeline
 
 
 def test_paper_pipeline_file_equals_the_code_defaults() -> None:
@@ -58,3 +59,15 @@ def test_tracked_pipeline_is_the_paper_pipeline_with_a_fitted_acceleration() -> 
     root = Path(__file__).resolve().parents[2]
     experiment = tomllib.loads((root / "pipelines" / "experiment_cities.toml").read_text())
     assert experiment["data"]["pipeline"] == "goalnet-tracked"  # the paper experiment builds with it
+
+
+def test_kinematics_of_a_manifest_config_round_trips_and_is_checked() -> None:
+    tracked = load_pipeline("goalnet-tracked")
+    got = kinematics_of("m.json", json.loads(json.dumps(tracked.to_dict())))
+    assert got == tracked.features.kinematics and got.acceleration_fit_s is not None
+    assert kinematics_of("m.json", load_pipeline().to_dict()).acceleration_fit_s is None
+    assert kinematics_of("m.json", {"features": {}}) == load_pipeline().features.kinematics
+    for bad in ({"features": {"kinematics": {"window": 1}}}, {"features": {"kinematics": {"window_s": -1.0}}},
+                {"features": []}, {"features": {"kinematics": 3}}):  # fmt: skip
+        with pytest.raises(PipelineConfigError, match=r"^m\.json"):
+            kinematics_of("m.json", bad)
