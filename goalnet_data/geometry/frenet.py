@@ -21,11 +21,13 @@ two points. Padding values are ignored.
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from goalnet_data._ext import kernels
 from goalnet_data.geometry.polyline import MIN_SEGMENT_M
 
 Array = NDArray[np.float64]
@@ -286,14 +288,17 @@ def path_from_world_masked(
 def _project_prepared(
     q_in: Array, prep: _Prepared, lead: tuple[int, ...], extend_ends: bool, blocked: bool
 ) -> PathCoordinates:
+    ext = kernels() if blocked else None
+    if ext is not None:  # the compiled kernel: the same values, bit for bit
+        return _project_c(ext, q_in, prep, lead, extend_ends)
     q = np.broadcast_to(q_in, lead + q_in.shape[-2:])
+    n_seg = prep.seg_vec.shape[-2]
     origin = prep.path[..., :1, :]  # local origin keeps the expanded distance formula well conditioned
     q = q - origin  # (..., T, 2)
     s0 = prep.seg_start - origin  # (..., S, 2)
     v = prep.seg_vec  # (..., S, 2)
     len2 = prep.seg_len**2  # (..., S)
-    sv = np.einsum("...si,...si->...s", s0, v)  # (..., S)
-    n_seg = v.shape[-2]
+    sv = s0[..., 0] * v[..., 0] + s0[..., 1] * v[..., 1]  # (..., S), elementwise (the C kernel's operations)
     if extend_ends:
         seg_idx = np.arange(n_seg)
         lower = np.broadcast_to(np.where(seg_idx == 0, -np.inf, 0.0), lead + (n_seg,))
@@ -304,7 +309,7 @@ def _project_prepared(
     if blocked:  # the (q . v) products a block at a time: no (..., T, S) array
         k, qv_k = _closest_segment(q, s0, v, len2, sv, lower, upper, prep.seg_valid)
     else:
-        qv = q @ np.swapaxes(v, -1, -2)  # (..., T, S)
+        qv = q[..., :, None, 0] * v[..., None, :, 0] + q[..., :, None, 1] * v[..., None, :, 1]  # (..., T, S)
         k = _closest_segment_dense(q, s0, v, len2, qv, sv, lower, upper, prep.seg_valid)
         qv_k = np.take_along_axis(qv, k[..., None], axis=-1)[..., 0]
     # the closest point on segment k: the same elementwise operations as in the search, so bit for bit the
@@ -325,6 +330,28 @@ def _project_prepared(
     along = ck + tk * lk
     cross = (vk[..., 0] * d[..., 1] - vk[..., 1] * d[..., 0]) / lk
     return PathCoordinates(along, cross, k.astype(np.int64))
+
+
+def _project_c(
+    ext: ModuleType, q_in: Array, prep: _Prepared, lead: tuple[int, ...], extend_ends: bool
+) -> PathCoordinates:
+    """:func:`_project_prepared` by the compiled kernel (``_kernels.c``), bit for bit the numpy result."""
+    n_t, n_points = q_in.shape[-2], prep.cum.shape[-1]
+    n_b = int(np.prod(lead, dtype=np.int64))
+
+    def flat(a: NDArray[Any], tail: tuple[int, ...], dtype: type = np.float64) -> NDArray[Any]:
+        return np.ascontiguousarray(np.broadcast_to(a, lead + tail).reshape((n_b,) + tail), dtype=dtype)
+
+    along, cross = np.empty(lead + (n_t,)), np.empty(lead + (n_t,))
+    segment = np.empty(lead + (n_t,), dtype=np.int64)
+    if n_b and n_t:
+        ext.project(
+            n_b, n_t, n_points - 1, n_points, flat(q_in, (n_t, 2)), flat(prep.path[..., 0, :], (2,)),
+            flat(prep.seg_start, (n_points - 1, 2)), flat(prep.seg_vec, (n_points - 1, 2)),
+            flat(prep.seg_len, (n_points - 1,)), flat(prep.cum, (n_points,)), flat(prep.n_valid, (), np.int64),
+            bool(extend_ends), along, cross, segment,
+        )  # fmt: skip
+    return PathCoordinates(along, cross, segment)
 
 
 def _closest_segment_dense(
@@ -380,8 +407,10 @@ def _closest_segment(
     base = np.arange(min(step, n_b) * n_t, dtype=np.int64) * n_seg  # flat offset of each (b, t) row of a block
     for lo in range(0, n_b, step):
         hi = min(n_b, lo + step)
-        qv = qf[lo:hi] @ np.swapaxes(vf[lo:hi], -1, -2)  # (b, T, S)
-        t = np.subtract(qv, svf[lo:hi, None, :])  # (q . v) - (s0 . v)
+        qv = np.multiply(qf[lo:hi, :, None, 0], vf[lo:hi, None, :, 0])  # (b, T, S): q0 v0 + q1 v1, elementwise
+        t = np.multiply(qf[lo:hi, :, None, 1], vf[lo:hi, None, :, 1])
+        qv += t
+        np.subtract(qv, svf[lo:hi, None, :], out=t)  # (q . v) - (s0 . v)
         t /= len2f[lo:hi, None, :]
         np.maximum(t, lof[lo:hi, None, :], out=t)  # np.clip's values (t is never NaN), twice as fast with
         np.minimum(t, hif[lo:hi, None, :], out=t)  # array bounds; only the sign of a zero t may differ (squared)

@@ -1,0 +1,6 @@
+from typing import Any
+
+def project(
+    b: int, t: int, s: int, l: int, q: Any, origin: Any, seg_start: Any, seg_vec: Any, seg_len: Any, cum: Any,
+    n_valid: Any, extend_ends: bool, along: Any, cross: Any, segment: Any, /,
+) -> None: ...
