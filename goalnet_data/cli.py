@@ -24,7 +24,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from goalnet_data import __version__
+from goalnet_data import __version__, _ext
 
 SUBCOMMAND_MODULES: tuple[str, ...] = (
     "goalnet_data.pipeline.cli",
@@ -159,7 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="goalnet-data",
         description="goalnet preprocessing: driving logs -> sharded, schema-versioned Arrow datasets",
     )
-    parser.add_argument("--version", action="version", version=f"goalnet-data {__version__}")
+    parser.add_argument("--version", action="version",
+                        version=f"goalnet-data {__version__} (build kernels: {_ext.backend()})")  # fmt: skip
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMAND_MODULES:
