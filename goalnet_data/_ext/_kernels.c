@@ -24,10 +24,99 @@ static inline double clip(double t, double lo, double hi) {
 
 static int expect(const Py_buffer *b, Py_ssize_t n, Py_ssize_t item, const char *name) {
     if (n < 0 || b->len != n * item) {
-        PyErr_Format(PyExc_ValueError, "_kernels.project: %s has %zd bytes, expected %zd", name, b->len, n * item);
+        PyErr_Format(PyExc_ValueError, "_kernels: %s has %zd bytes, expected %zd", name, b->len, n * item);
         return -1;
     }
     return 0;
+}
+
+/* One path's per-segment values: local origin o = its first point, s0 = seg_start - o, (s0 . v), |v|^2, and the
+ * clip bounds of t (frenet._project_prepared, the same operations). */
+typedef struct {
+    double *s0x, *s0y, *sv, *len2, *lo, *hi, *d2;
+    const double *v, *len, *cum;
+    double ox, oy;
+    Py_ssize_t n_seg; /* valid segments, a prefix */
+} PathPrep;
+
+static void prep_path(PathPrep *P, const double *origin, const double *seg_start, const double *seg_vec,
+                      const double *seg_len, const double *cum, int64_t n_valid, int extend) {
+    P->ox = origin[0];
+    P->oy = origin[1];
+    P->v = seg_vec;
+    P->len = seg_len;
+    P->cum = cum;
+    P->n_seg = (Py_ssize_t)n_valid - 1;
+    for (Py_ssize_t j = 0; j < P->n_seg; j++) {
+        P->s0x[j] = seg_start[2 * j] - P->ox;
+        P->s0y[j] = seg_start[2 * j + 1] - P->oy;
+        P->len2[j] = seg_len[j] * seg_len[j];
+        P->sv[j] = P->s0x[j] * seg_vec[2 * j] + P->s0y[j] * seg_vec[2 * j + 1];
+        P->lo[j] = (extend && j == 0) ? -INFINITY : 0.0;
+        P->hi[j] = (extend && j == P->n_seg - 1) ? INFINITY : 1.0;
+    }
+}
+
+/* One world point against a prepared path: the first segment within rounding of the closest one (ties to the
+ * earlier segment), then along / cross on it. */
+static void project_point(const PathPrep *P, const double *point, double *along, double *cross, int64_t *segment) {
+    const double qx = point[0] - P->ox, qy = point[1] - P->oy;
+    const double *vb = P->v;
+    double best = INFINITY;
+    int any_nan = 0;
+    for (Py_ssize_t j = 0; j < P->n_seg; j++) {
+        const double vx = vb[2 * j], vy = vb[2 * j + 1];
+        const double qv = qx * vx + qy * vy;
+        const double u = clip((qv - P->sv[j]) / P->len2[j], P->lo[j], P->hi[j]);
+        const double dx = qx - (u * vx + P->s0x[j]);
+        const double dy = qy - (u * vy + P->s0y[j]);
+        const double d = dx * dx + dy * dy;
+        P->d2[j] = d;
+        if (isnan(d))
+            any_nan = 1;
+        else if (d < best)
+            best = d;
+    }
+    /* a NaN minimum (overflow) matches nothing, and numpy's argmax of all-False is 0 */
+    Py_ssize_t k = 0;
+    if (!any_nan) {
+        const double thr = best + (1.0 + best) * TIE_REL;
+        while (k < P->n_seg - 1 && !(P->d2[k] <= thr)) k++;
+    }
+    const double vx = vb[2 * k], vy = vb[2 * k + 1];
+    const double qv = qx * vx + qy * vy;
+    const double u = clip((qv - P->sv[k]) / P->len2[k], P->lo[k], P->hi[k]);
+    const double dx = qx - (P->s0x[k] + u * vx);
+    const double dy = qy - (P->s0y[k] + u * vy);
+    *along = P->cum[k] + u * P->len[k];
+    *cross = (vx * dy - vy * dx) / P->len[k];
+    *segment = (int64_t)k;
+}
+
+static int check_n_valid(const int64_t *nv, Py_ssize_t n, Py_ssize_t L) {
+    for (Py_ssize_t b = 0; b < n; b++) {
+        if (nv[b] < 2 || nv[b] > L) {
+            PyErr_SetString(PyExc_ValueError, "_kernels: n_valid outside [2, L]");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static double *scratch_for(PathPrep *P, Py_ssize_t S) {
+    double *scratch = (double *)malloc(sizeof(double) * (size_t)S * 7);
+    if (scratch == NULL) {
+        PyErr_NoMemory();
+        return NULL;
+    }
+    P->s0x = scratch;
+    P->s0y = scratch + S;
+    P->sv = scratch + 2 * S;
+    P->len2 = scratch + 3 * S;
+    P->lo = scratch + 4 * S;
+    P->hi = scratch + 5 * S;
+    P->d2 = scratch + 6 * S;
+    return scratch;
 }
 
 /* project(B, T, S, L, q, origin, seg_start, seg_vec, seg_len, cum, n_valid, extend_ends, along, cross, segment)
@@ -46,6 +135,7 @@ static PyObject *project(PyObject *self, PyObject *args) {
         return NULL;
     PyObject *result = NULL;
     double *scratch = NULL;
+    PathPrep P;
     if (S != L - 1 || S < 1 || B < 0 || T < 0) {
         PyErr_SetString(PyExc_ValueError, "_kernels.project: bad dimensions");
         goto done;
@@ -56,70 +146,16 @@ static PyObject *project(PyObject *self, PyObject *args) {
         expect(&sg, B * T, 8, "segment"))
         goto done;
     const int64_t *NV = (const int64_t *)nv.buf;
-    for (Py_ssize_t b = 0; b < B; b++) {
-        if (NV[b] < 2 || NV[b] > L) {
-            PyErr_SetString(PyExc_ValueError, "_kernels.project: n_valid outside [2, L]");
-            goto done;
-        }
-    }
-    scratch = (double *)malloc(sizeof(double) * (size_t)S * 7);
-    if (scratch == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    if (check_n_valid(NV, B, L) || (scratch = scratch_for(&P, S)) == NULL) goto done;
     Py_BEGIN_ALLOW_THREADS;
-    double *s0x = scratch, *s0y = scratch + S, *svv = scratch + 2 * S, *len2 = scratch + 3 * S;
-    double *lo = scratch + 4 * S, *hi = scratch + 5 * S, *d2 = scratch + 6 * S;
     const double *Q = (const double *)q.buf, *O = (const double *)org.buf, *SS = (const double *)ss.buf;
     const double *V = (const double *)sv.buf, *SL = (const double *)sl.buf, *CM = (const double *)cm.buf;
     double *AL = (double *)al.buf, *CR = (double *)cr.buf;
     int64_t *SG = (int64_t *)sg.buf;
     for (Py_ssize_t b = 0; b < B; b++) {
-        const double ox = O[2 * b], oy = O[2 * b + 1];
-        const double *ssb = SS + b * S * 2, *vb = V + b * S * 2, *lb = SL + b * S, *cb = CM + b * L;
-        const Py_ssize_t n_seg = (Py_ssize_t)NV[b] - 1; /* valid segments: a prefix */
-        for (Py_ssize_t j = 0; j < n_seg; j++) {
-            s0x[j] = ssb[2 * j] - ox;
-            s0y[j] = ssb[2 * j + 1] - oy;
-            len2[j] = lb[j] * lb[j];
-            svv[j] = s0x[j] * vb[2 * j] + s0y[j] * vb[2 * j + 1];
-            lo[j] = (extend && j == 0) ? -INFINITY : 0.0;
-            hi[j] = (extend && j == n_seg - 1) ? INFINITY : 1.0;
-        }
-        const double *qb = Q + b * T * 2;
-        for (Py_ssize_t t = 0; t < T; t++) {
-            const double qx = qb[2 * t] - ox, qy = qb[2 * t + 1] - oy;
-            double best = INFINITY;
-            int any_nan = 0;
-            for (Py_ssize_t j = 0; j < n_seg; j++) {
-                const double vx = vb[2 * j], vy = vb[2 * j + 1];
-                const double qv = qx * vx + qy * vy;
-                const double u = clip((qv - svv[j]) / len2[j], lo[j], hi[j]);
-                const double dx = qx - (u * vx + s0x[j]);
-                const double dy = qy - (u * vy + s0y[j]);
-                const double d = dx * dx + dy * dy;
-                d2[j] = d;
-                if (isnan(d))
-                    any_nan = 1;
-                else if (d < best)
-                    best = d;
-            }
-            /* the first segment within rounding of the minimum; a NaN minimum (overflow) matches nothing and
-             * numpy's argmax of all-False is 0 */
-            Py_ssize_t k = 0;
-            if (!any_nan) {
-                const double thr = best + (1.0 + best) * TIE_REL;
-                while (k < n_seg - 1 && !(d2[k] <= thr)) k++;
-            }
-            const double vx = vb[2 * k], vy = vb[2 * k + 1];
-            const double qv = qx * vx + qy * vy;
-            const double u = clip((qv - svv[k]) / len2[k], lo[k], hi[k]);
-            const double dx = qx - (s0x[k] + u * vx);
-            const double dy = qy - (s0y[k] + u * vy);
-            AL[b * T + t] = cb[k] + u * lb[k];
-            CR[b * T + t] = (vx * dy - vy * dx) / lb[k];
-            SG[b * T + t] = (int64_t)k;
-        }
+        prep_path(&P, O + 2 * b, SS + b * S * 2, V + b * S * 2, SL + b * S, CM + b * L, NV[b], extend);
+        for (Py_ssize_t t = 0; t < T; t++)
+            project_point(&P, Q + (b * T + t) * 2, AL + b * T + t, CR + b * T + t, SG + b * T + t);
     }
     Py_END_ALLOW_THREADS;
     result = Py_None;
@@ -139,8 +175,89 @@ done:
     return result;
 }
 
+/* project_masked(P, K, R, B, S, L, q, mask, rows, prep_rows, origin, seg_start, seg_vec, seg_len, cum, n_valid,
+ *                extend_ends, along, cross, segment)
+ *
+ * frenet.path_from_world_masked: q (P, K, 2) float64, mask (P, K) bool (1 byte each); rows (R,) int64, the
+ * paths with selected points in increasing order, and prep_rows (R,) int64, the row of each in the B prepared
+ * paths (origin (B, 2), seg_start / seg_vec (B, S, 2), seg_len (B, S), cum (B, L), n_valid (B,)). Writes the
+ * selected points' along / cross / segment in np.nonzero(mask) order (M = mask.sum() values each).
+ */
+static PyObject *project_masked(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_ssize_t NP, K, R, B, S, L;
+    int extend;
+    Py_buffer q, mk, rw, pr, org, ss, sv, sl, cm, nv, al, cr, sg;
+    if (!PyArg_ParseTuple(args, "nnnnnny*y*y*y*y*y*y*y*y*y*pw*w*w*", &NP, &K, &R, &B, &S, &L, &q, &mk, &rw, &pr,
+                          &org, &ss, &sv, &sl, &cm, &nv, &extend, &al, &cr, &sg))
+        return NULL;
+    PyObject *result = NULL;
+    double *scratch = NULL;
+    PathPrep P;
+    Py_ssize_t M = al.len / 8;
+    if (S != L - 1 || S < 1 || NP < 0 || K < 0 || R < 0 || B < 0) {
+        PyErr_SetString(PyExc_ValueError, "_kernels.project_masked: bad dimensions");
+        goto done;
+    }
+    if (expect(&q, NP * K * 2, 8, "q") || expect(&mk, NP * K, 1, "mask") || expect(&rw, R, 8, "rows") ||
+        expect(&pr, R, 8, "prep_rows") || expect(&org, B * 2, 8, "origin") || expect(&ss, B * S * 2, 8, "seg_start") ||
+        expect(&sv, B * S * 2, 8, "seg_vec") || expect(&sl, B * S, 8, "seg_len") || expect(&cm, B * L, 8, "cum") ||
+        expect(&nv, B, 8, "n_valid") || expect(&cr, M, 8, "cross") || expect(&sg, M, 8, "segment"))
+        goto done;
+    const int64_t *NV = (const int64_t *)nv.buf, *RW = (const int64_t *)rw.buf, *PR = (const int64_t *)pr.buf;
+    const unsigned char *MK = (const unsigned char *)mk.buf;
+    Py_ssize_t count = 0;
+    for (Py_ssize_t r = 0; r < R; r++) {
+        if (RW[r] < 0 || RW[r] >= NP || (r > 0 && RW[r] <= RW[r - 1]) || PR[r] < 0 || PR[r] >= B) {
+            PyErr_SetString(PyExc_ValueError, "_kernels.project_masked: rows not increasing or out of range");
+            goto done;
+        }
+        for (Py_ssize_t k = 0; k < K; k++) count += MK[RW[r] * K + k] != 0;
+    }
+    if (count != M) {
+        PyErr_Format(PyExc_ValueError, "_kernels.project_masked: %zd selected points in rows, %zd outputs", count, M);
+        goto done;
+    }
+    if (check_n_valid(NV, B, L) || (scratch = scratch_for(&P, S)) == NULL) goto done;
+    Py_BEGIN_ALLOW_THREADS;
+    const double *Q = (const double *)q.buf, *O = (const double *)org.buf, *SS = (const double *)ss.buf;
+    const double *V = (const double *)sv.buf, *SL = (const double *)sl.buf, *CM = (const double *)cm.buf;
+    double *AL = (double *)al.buf, *CR = (double *)cr.buf;
+    int64_t *SG = (int64_t *)sg.buf;
+    Py_ssize_t pos = 0;
+    for (Py_ssize_t r = 0; r < R; r++) {
+        const Py_ssize_t b = PR[r], p = RW[r];
+        prep_path(&P, O + 2 * b, SS + b * S * 2, V + b * S * 2, SL + b * S, CM + b * L, NV[b], extend);
+        for (Py_ssize_t k = 0; k < K; k++) {
+            if (!MK[p * K + k]) continue;
+            project_point(&P, Q + (p * K + k) * 2, AL + pos, CR + pos, SG + pos);
+            pos++;
+        }
+    }
+    Py_END_ALLOW_THREADS;
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    free(scratch);
+    PyBuffer_Release(&q);
+    PyBuffer_Release(&mk);
+    PyBuffer_Release(&rw);
+    PyBuffer_Release(&pr);
+    PyBuffer_Release(&org);
+    PyBuffer_Release(&ss);
+    PyBuffer_Release(&sv);
+    PyBuffer_Release(&sl);
+    PyBuffer_Release(&cm);
+    PyBuffer_Release(&nv);
+    PyBuffer_Release(&al);
+    PyBuffer_Release(&cr);
+    PyBuffer_Release(&sg);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"project", project, METH_VARARGS, "frenet._project_prepared's search and closest point (see _kernels.c)."},
+    {"project_masked", project_masked, METH_VARARGS, "frenet.path_from_world_masked's projection (_kernels.c)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -267,6 +267,18 @@ def path_from_world_masked(
             prep = _prepare(p_in[rows], None if valid is None else valid[rows], rows.shape)
         else:
             prep = prepared
+    ext = kernels() if len(rows) else None
+    if ext is not None:  # the compiled kernel walks the mask itself: no buckets, no gathers (the same values)
+        at = rows if prepared is not None else np.arange(len(rows), dtype=np.int64)
+        n_b, n_points = prep.seg_len.shape[0], prep.cum.shape[-1]
+        ext.project_masked(
+            len(q), q.shape[1], len(rows), n_b, n_points - 1, n_points, np.ascontiguousarray(q),
+            np.ascontiguousarray(m), rows.astype(np.int64), np.ascontiguousarray(at, dtype=np.int64),
+            np.ascontiguousarray(prep.path[:, 0, :]), np.ascontiguousarray(prep.seg_start),
+            np.ascontiguousarray(prep.seg_vec), np.ascontiguousarray(prep.seg_len), np.ascontiguousarray(prep.cum),
+            np.ascontiguousarray(prep.n_valid, dtype=np.int64), bool(extend_ends), along, cross, segment,
+        )  # fmt: skip
+        return PathCoordinates(along, cross, segment)
     # paths bucketed by their number of points (1, 2, 3-4, 5-8, ...) so that padding stays under half a bucket
     bucket = np.ceil(np.log2(count[rows])).astype(np.int64)
     for b in np.unique(bucket).tolist():
