@@ -17,6 +17,9 @@ so that path-frame predictions past the path end still map back to the world.
 
 Paths may be batched and padded: ``path_valid`` marks the valid points, which must form a prefix of at least
 two points. Padding values are ignored.
+
+The projection runs in the optional compiled kernel (``goalnet_data/_ext/_kernels.c``) where it is built, and in
+numpy otherwise (or with ``GOALNET_NO_EXT=1``): the same elementwise IEEE operations, bit for bit the same results.
 """
 
 from __future__ import annotations
@@ -230,10 +233,9 @@ def path_from_world_masked(
     """:func:`path_from_world` of the points ``points[p, k]`` where ``mask[p, k]``, against path p.
 
     Each path takes all its selected points in one projection (left-aligned in k order, padded by repeating the
-    first, paths bucketed by their number of points; paths with none are skipped): one matrix product per path
-    and no copy of the path per point. The
-    same formula as one projection per point; BLAS may round the (q . v) products of a many-point product in
-    another last bit than those of a one-point product.
+    first, paths bucketed by their number of points; paths with none are skipped), no copy of the path per
+    point; the compiled kernel, where built, walks the mask directly. Every value is computed elementwise, so
+    each point's result is bit for bit that of one projection per point.
 
     Args:
         points: (P, K, 2) world points.
@@ -393,10 +395,10 @@ def _closest_segment(
 
     The (T, S) temporaries of a whole batch are far larger than the CPU caches (and, fresh, cost a page fault
     per 4 KiB), so the exhaustive version is memory bound; here every step runs on a block that fits in L2 and
-    reuses its buffers, the (q . v) products included: the batched matrix product runs one path at a time
-    either way, so a block's products are those of the whole batch. Each value is produced by the same IEEE
-    operations on the same operands (only commuted: ``a + b`` as ``b + a``), so the minimum, the ties and the
-    chosen index are identical.
+    reuses its buffers, the (q . v) products included (elementwise ``q0 v0 + q1 v1``, not a matrix product,
+    whose BLAS rounding depends on the shapes and which C cannot reproduce). Each value is produced by the same
+    IEEE operations on the same operands (only commuted: ``a + b`` as ``b + a``), so the minimum, the ties and the
+    chosen index are identical; ``_kernels.c`` computes the same, point by point.
 
     Returns:
         ``(k, qv_k)``: (..., T) the chosen segment and the (q . v) product of each point with it.
