@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import mmap
 from collections.abc import Sequence
 
 import numpy as np
@@ -143,6 +144,27 @@ class Neighbors:
     valid: NDArray[np.bool_]
 
 
+_MMAP_BYTES = 1 << 22
+"""Rasters of this size or more are allocated by :func:`_zeros_f32` from an anonymous mmap."""
+
+
+def _zeros_f32(shape: tuple[int, ...]) -> NDArray[np.float32]:
+    """``np.zeros(shape, np.float32)``, on small pages for large arrays.
+
+    numpy advises the kernel to back every allocation of 4 MiB or more with transparent huge pages
+    (``MADV_HUGEPAGE``). Under the kernel's default THP defrag policy (``madvise``) the first touch of each
+    2 MiB page may then compact memory synchronously, and a build that keeps its rasters until the shard is
+    written pays that on every raster: on the ladder map (6,000 paths, 60 MB, per call) storing the curvature
+    channel took 1.5-2.5 s of CPU per build against 0.12 s on plain 4 KiB pages (same machine, alternating runs),
+    the whole ladder build 6.5-7.1 s against 3.4-3.9 s. An anonymous mmap reads as zeros and is touched page by
+    page; the array keeps it alive (its ``base``). The values are the same zeros.
+    """
+    n_bytes = int(np.prod(shape, dtype=np.int64)) * 4
+    if n_bytes < _MMAP_BYTES:
+        return np.zeros(shape, dtype=np.float32)
+    return np.frombuffer(mmap.mmap(-1, n_bytes), dtype=np.float32).reshape(shape)
+
+
 def _box_cells(
     shape: tuple[int, ...], cfg: RasterConfig, channel: IntArray, path: IntArray, a0: Array, a1: Array, c0: Array,
     c1: Array,
@@ -215,7 +237,7 @@ def path_rasters(
     cfg = config or RasterConfig()
     n_paths = paths.num_paths
     n_a, n_c, cs = cfg.along_cells, cfg.cross_cells, cfg.cell_size_m
-    raster = np.zeros((n_paths, len(RasterChannel), n_a, n_c), dtype=np.float32)
+    raster = _zeros_f32((n_paths, len(RasterChannel), n_a, n_c))
     if n_paths == 0:
         return raster
     pts, valid = paths.points, paths.valid

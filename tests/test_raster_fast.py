@@ -145,3 +145,19 @@ def test_equal_on_no_paths_and_no_controls() -> None:
     assert r.shape == (0, 8, 80, 4)
     one = _paths(rng, [1], 2, 1.0, True)  # a two-point path, the rest of the raster past its end
     _assert_same(one, _neighbors(rng, one, 4, True), SceneControls.build(graph, [], []), 0)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered in maximum")  # the NaN speeds
+@pytest.mark.parametrize("seed", range(4))
+def test_large_rasters_from_an_anonymous_mmap_equal_the_reference(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    import goalnet_data.raster as raster_mod
+
+    monkeypatch.setattr(raster_mod, "_MMAP_BYTES", 1)  # every raster from the mmap (otherwise only >= 4 MiB ones)
+    rng = np.random.default_rng(100 + seed)
+    graph = _graph()
+    paths = _paths(rng, [int(c) for c in rng.integers(1, 9, size=4)], int(rng.integers(2, 100)), 1.0, seed % 2 == 1)
+    r = _assert_same(paths, _neighbors(rng, paths, 8, seed % 2 == 1), _controls(rng, paths, graph, seed % 2 == 1), 5)
+    assert r.base is not None  # it came from the mmap (np.zeros owns its data: base None)
+    assert r.flags.writeable and r.flags.c_contiguous and r.dtype == np.float32
+    r[0, 0, 0, 0] = 7.0  # writable, and a copy (what the rows take) is an ordinary array
+    assert np.array(r, copy=True)[0, 0, 0, 0] == 7.0
