@@ -206,11 +206,12 @@ def compute_features(
     goals, stats = propose_goals(scene.lanes, states.xy, states.yaw, cfg.goals)
     n_paths = goals.num_paths
     r, f = timing.rollout_steps, timing.future_steps
+    prep = None
     if n_paths:
         pts = np.concatenate([rollout[goals.actor], fut_xy[goals.actor]], axis=1)  # (P, R + F, 2)
         # labels use the paper's operator exactly; the path-frame features and targets extend the end segments,
         # which is the same inside the path and keeps points past its end invertible (fast actors, short paths)
-        prep = prepare_paths(goals.points, goals.valid)  # once for both projections
+        prep = prepare_paths(goals.points, goals.valid)  # once for both projections and the rasters
         ext = path_from_world(pts, goals.points, goals.valid, extend_ends=True, prepared=prep)
         ac = np.stack([ext.along_m, ext.cross_m], axis=-1)
         rollout_ac = ac[:, :r]
@@ -230,7 +231,7 @@ def compute_features(
         future_ac = np.zeros((0, f, 2))
         cross_future = np.zeros((0, f))
     labels = auto_label(cross_future, fut_ok, goals.path_offsets, cfg.labels)
-    rasters = path_rasters(goals, neighbors, ctrl, ts, cfg.raster)
+    rasters = path_rasters(goals, neighbors, ctrl, ts, cfg.raster, prepared=prep)
     return FrameFeatures(
         frames=row_frame,
         timestamps_us=ts,

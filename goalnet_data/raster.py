@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from goalnet_data.config import RasterConfig
-from goalnet_data.geometry.frenet import path_from_world, path_from_world_masked, path_from_world_rows
+from goalnet_data.geometry.frenet import _Prepared, path_from_world, path_from_world_masked, path_from_world_rows
 from goalnet_data.geometry.polyline import polyline_curvature
 from goalnet_data.goals import GoalPaths
 from goalnet_data.map.controls import LightState, StopLine, StopLineType, TrafficLight
@@ -221,6 +221,7 @@ def path_rasters(
     controls: SceneControls,
     timestamp_us: int | NDArray[np.int64],
     config: RasterConfig | None = None,
+    prepared: _Prepared | None = None,
 ) -> NDArray[np.float32]:
     """Rasters of P goal paths.
 
@@ -230,6 +231,8 @@ def path_rasters(
         controls: the scene's prepared traffic controls.
         timestamp_us: current time for light states: one for all, or (A,) one per actor.
         config: raster geometry; defaults to the paper's.
+        prepared: ``frenet.prepare_paths(paths.points, paths.valid)`` if the caller has it (not prepared again;
+            the same result, bit for bit).
 
     Returns:
         (P, 8, along_cells, cross_cells) float32; see the module docstring for the encoding.
@@ -259,7 +262,10 @@ def path_rasters(
 
     # path bounding boxes, for cheap prefilters: (P, 2) min and max over valid points (a prefix of >= 2); the
     # masked reduction only for the paths with padding
-    pmin, pmax = pts.min(axis=1), pts.max(axis=1)
+    # per coordinate: a reduction over the middle axis of (P, L, 2) runs 2-wide inner loops, 5x slower (min and max
+    # are exact, so the order of the reduction changes at most the sign of a zero, which compares equal)
+    pmin = np.stack([pts[:, :, 0].min(axis=1), pts[:, :, 1].min(axis=1)], axis=1)
+    pmax = np.stack([pts[:, :, 0].max(axis=1), pts[:, :, 1].max(axis=1)], axis=1)
     short = np.flatnonzero(~valid[:, -1])
     if len(short):
         vs = valid[short, :, None]
@@ -281,7 +287,7 @@ def path_rasters(
         )
         p_idx, k_idx = np.nonzero(near)
         if len(p_idx):
-            a, c, seg_k = path_from_world_masked(nb_xy, near, pts, valid, extend_ends=True)
+            a, c, seg_k = path_from_world_masked(nb_xy, near, pts, valid, extend_ends=True, prepared=prepared)
             d_seg = pts[p_idx, seg_k + 1] - pts[p_idx, seg_k]
             d = neighbors.yaw[paths.actor[p_idx], k_idx] - np.arctan2(d_seg[:, 1], d_seg[:, 0])
             half_l = 0.5 * neighbors.length[paths.actor[p_idx], k_idx]
@@ -309,7 +315,9 @@ def path_rasters(
         )
         p_idx, s_idx = np.nonzero(overlap)
         if len(p_idx):
-            proj = path_from_world_rows(controls.sign_polygons[s_idx], p_idx, pts, valid, extend_ends=True)
+            proj = path_from_world_rows(
+                controls.sign_polygons[s_idx], p_idx, pts, valid, extend_ends=True, prepared=prepared
+            )
             _paint(
                 raster,
                 cfg,
@@ -362,7 +370,9 @@ def path_rasters(
             )
         if len(controls.free_lights):
             pos = np.stack([controls.lights[g].position for g in controls.free_lights])  # (G', 2)
-            proj = path_from_world(np.broadcast_to(pos, (n_paths,) + pos.shape), pts, valid, extend_ends=True)
+            proj = path_from_world(
+                np.broadcast_to(pos, (n_paths,) + pos.shape), pts, valid, extend_ends=True, prepared=prepared
+            )
             near = np.abs(proj.cross_m) <= cfg.light_lateral_range_m
             p_idx, g_idx = np.nonzero(near)
             at = proj.along_m[p_idx, g_idx]

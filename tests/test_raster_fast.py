@@ -161,3 +161,18 @@ def test_large_rasters_from_an_anonymous_mmap_equal_the_reference(seed: int, mon
     assert r.flags.writeable and r.flags.c_contiguous and r.dtype == np.float32
     r[0, 0, 0, 0] = 7.0  # writable, and a copy (what the rows take) is an ordinary array
     assert np.array(r, copy=True)[0, 0, 0, 0] == 7.0
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered in maximum")  # the NaN speeds
+@pytest.mark.parametrize("seed", range(6))
+def test_prepared_paths_give_the_same_rasters(seed: int) -> None:
+    from goalnet_data.geometry.frenet import prepare_paths
+
+    rng = np.random.default_rng(200 + seed)
+    grid = seed % 2 == 0
+    graph = _graph()
+    paths = _paths(rng, [int(c) for c in rng.integers(1, 7, size=3)], int(rng.integers(2, 90)), 1.0, grid)
+    nb, ctrl = _neighbors(rng, paths, 12, grid), _controls(rng, paths, graph, grid)
+    want = _assert_same(paths, nb, ctrl, 10)
+    got = path_rasters(paths, nb, ctrl, 10, prepared=prepare_paths(paths.points, paths.valid))
+    assert got.tobytes() == want.tobytes()

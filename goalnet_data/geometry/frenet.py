@@ -169,7 +169,12 @@ def _project(
 
 
 def path_from_world_rows(
-    points: ArrayLike, rows: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None, extend_ends: bool = False
+    points: ArrayLike,
+    rows: ArrayLike,
+    path: ArrayLike,
+    path_valid: ArrayLike | None = None,
+    extend_ends: bool = False,
+    prepared: _Prepared | None = None,
 ) -> PathCoordinates:
     """:func:`path_from_world` of ``points[m]`` against ``path[rows[m]]``, each path prepared once.
 
@@ -182,6 +187,7 @@ def path_from_world_rows(
         path: (P, L, 2) paths.
         path_valid: (P, L) valid prefixes; None means all valid.
         extend_ends: as in :func:`path_from_world`.
+        prepared: :func:`prepare_paths` of ``path`` and ``path_valid`` (not prepared again; the same result).
 
     Returns:
         :class:`PathCoordinates` with arrays of shape (M, T).
@@ -194,7 +200,9 @@ def path_from_world_rows(
                          f"{p_in.shape}")  # fmt: skip
     if len(r) and (r.min() < 0 or r.max() >= len(p_in)):
         raise ValueError(f"path_from_world_rows: row index outside [0, {len(p_in)})")
-    prep = _prepare(p_in, path_valid, p_in.shape[:1])
+    if prepared is not None and prepared.seg_len.shape[0] != len(p_in):
+        raise ValueError(f"path_from_world_rows: prepared for {prepared.seg_len.shape[0]} paths, got {len(p_in)}")
+    prep = _prepare(p_in, path_valid, p_in.shape[:1]) if prepared is None else prepared
     n_t = q_in.shape[1]
     parts: list[PathCoordinates] = []
     step = max(1, _ROWS_ELEMENTS // max(1, n_t * p_in.shape[1]))

@@ -178,11 +178,14 @@ def test_masked_and_rows_variants_equal_in_both_paths(
         by_rows = _run_both(mp, lambda: path_from_world_rows(q_rows, rows, paths, valid, extend_ends=extend))
         prep = frenet.prepare_paths(paths, valid)
         with_prep = _run_both(mp, lambda: path_from_world_masked(pts, mask, paths, valid, extend, prepared=prep))
+        rows_prep = _run_both(mp, lambda: path_from_world_rows(q_rows, rows, paths, valid, extend, prepared=prep))
     if HAVE_EXT:
         _equal(masked["c"], masked["numpy"], "masked: c vs numpy")
         _equal(by_rows["c"], by_rows["numpy"], "rows: c vs numpy")
         _equal(with_prep["c"], with_prep["numpy"], "masked, prepared: c vs numpy")
     _equal(with_prep["numpy"], masked["numpy"], "masked: prepared vs not")
+    for name in rows_prep:
+        _equal(rows_prep[name], by_rows[name], f"rows, {name}: prepared vs not")
 
 
 def test_env_var_forces_the_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
