@@ -13,6 +13,8 @@ Every build runs in a fresh process with thread pools pinned to 1. Reported (med
   to the reference's shards for every dataset (``shards_identical``);
 - nuscenes-devkit extracting the same goal paths and past/future (``devkit_goal_extraction.py``, in the
   devkit's own virtualenv) the tuned way and the tutorial way, and our ratios to them (targets >= 3x, >= 80x);
+- which build kernels ours uses (``ours_kernels``: ``c``, the compiled extension, or ``numpy``; set
+  ``GOALNET_NO_EXT=1`` to measure the fallback);
 - with ``--reference-repo DIR`` (e.g. a checkout of main), every goalnet measurement again with that code,
   interleaved with ours in the same run, and the ratios: on a shared machine absolute figures are noisy, the
   ratios much less so.
@@ -147,6 +149,9 @@ def main() -> None:
     if a.reference_repo is not None:
         repos["reference"] = a.reference_repo.resolve()
     result: dict[str, Any] = {"repos": {k: str(v) for k, v in repos.items()}, "repeats": a.repeats}
+    # which projection code ours runs: the compiled kernels or the numpy fallback (GOALNET_NO_EXT=1 forces it)
+    kernels = subprocess.run([sys.executable, "-c", "from goalnet_data import _ext; print(_ext.backend())"], cwd=ROOT,
+                             env=ENV, capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         if a.dataroot is None:
@@ -181,7 +186,7 @@ def main() -> None:
             plan.append(("cli_build_embedded_s", lambda r, o: cli_build_embedded(r, o)))
         for key, fn in plan:
             measure(key, fn)
-        summary: dict[str, Any] = {}
+        summary: dict[str, Any] = {"ours_kernels": kernels}
         for name in repos:
             res = result[name]
             s: dict[str, Any] = {}
