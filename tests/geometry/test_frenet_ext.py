@@ -8,6 +8,7 @@ above the minimum length, coordinates whose squares overflow, signed zeros, one-
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from collections.abc import Callable
 from typing import Any
@@ -22,7 +23,8 @@ from goalnet_data.geometry import frenet, path_from_world_masked, path_from_worl
 from goalnet_data.geometry.frenet import PathCoordinates
 from goalnet_data.geometry.polyline import MIN_SEGMENT_M
 
-HAVE_EXT = _ext.kernels() is not None
+HAVE_EXT = _ext.kernels() is not None  # built, and not switched off by GOALNET_NO_EXT=1 in this run
+BUILT = importlib.util.find_spec("goalnet_data._ext._kernels") is not None
 
 
 def _bits(result: PathCoordinates) -> list[np.ndarray]:
@@ -192,13 +194,14 @@ def test_env_var_forces_the_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("GOALNET_NO_EXT", "1")
     assert _ext.kernels() is None and _ext.backend() == "numpy"
     monkeypatch.setenv("GOALNET_NO_EXT", "0")
-    assert _ext.backend() == ("c" if HAVE_EXT else "numpy")
+    assert _ext.backend() == ("c" if BUILT else "numpy")
 
 
 @pytest.mark.skipif(os.environ.get("GOALNET_REQUIRE_EXT", "") != "1", reason="GOALNET_REQUIRE_EXT=1 not set")
 def test_extension_was_built_where_required() -> None:
     """.ci/run sets GOALNET_REQUIRE_EXT=1: there `pip install -e .` must have compiled the kernels."""
-    assert HAVE_EXT, "goalnet_data._ext._kernels is not importable: the optional C build failed (see pip's log)"
+    assert BUILT, "goalnet_data._ext._kernels is not importable: the optional C build failed (see pip's log)"
+    assert _ext.kernels() is not None, "the kernels are built but switched off (GOALNET_NO_EXT)"
 
 
 @pytest.mark.skipif(not HAVE_EXT, reason="the C extension is not built")
