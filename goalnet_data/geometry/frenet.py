@@ -17,15 +17,20 @@ so that path-frame predictions past the path end still map back to the world.
 
 Paths may be batched and padded: ``path_valid`` marks the valid points, which must form a prefix of at least
 two points. Padding values are ignored.
+
+The projection runs in the optional compiled kernel (``goalnet_data/_ext/_kernels.c``) where it is built, and in
+numpy otherwise (or with ``GOALNET_NO_EXT=1``): the same elementwise IEEE operations, bit for bit the same results.
 """
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from goalnet_data._ext import kernels
 from goalnet_data.geometry.polyline import MIN_SEGMENT_M
 
 Array = NDArray[np.float64]
@@ -164,7 +169,12 @@ def _project(
 
 
 def path_from_world_rows(
-    points: ArrayLike, rows: ArrayLike, path: ArrayLike, path_valid: ArrayLike | None = None, extend_ends: bool = False
+    points: ArrayLike,
+    rows: ArrayLike,
+    path: ArrayLike,
+    path_valid: ArrayLike | None = None,
+    extend_ends: bool = False,
+    prepared: _Prepared | None = None,
 ) -> PathCoordinates:
     """:func:`path_from_world` of ``points[m]`` against ``path[rows[m]]``, each path prepared once.
 
@@ -177,6 +187,7 @@ def path_from_world_rows(
         path: (P, L, 2) paths.
         path_valid: (P, L) valid prefixes; None means all valid.
         extend_ends: as in :func:`path_from_world`.
+        prepared: :func:`prepare_paths` of ``path`` and ``path_valid`` (not prepared again; the same result).
 
     Returns:
         :class:`PathCoordinates` with arrays of shape (M, T).
@@ -189,7 +200,9 @@ def path_from_world_rows(
                          f"{p_in.shape}")  # fmt: skip
     if len(r) and (r.min() < 0 or r.max() >= len(p_in)):
         raise ValueError(f"path_from_world_rows: row index outside [0, {len(p_in)})")
-    prep = _prepare(p_in, path_valid, p_in.shape[:1])
+    if prepared is not None and prepared.seg_len.shape[0] != len(p_in):
+        raise ValueError(f"path_from_world_rows: prepared for {prepared.seg_len.shape[0]} paths, got {len(p_in)}")
+    prep = _prepare(p_in, path_valid, p_in.shape[:1]) if prepared is None else prepared
     n_t = q_in.shape[1]
     parts: list[PathCoordinates] = []
     step = max(1, _ROWS_ELEMENTS // max(1, n_t * p_in.shape[1]))
@@ -228,10 +241,9 @@ def path_from_world_masked(
     """:func:`path_from_world` of the points ``points[p, k]`` where ``mask[p, k]``, against path p.
 
     Each path takes all its selected points in one projection (left-aligned in k order, padded by repeating the
-    first, paths bucketed by their number of points; paths with none are skipped): one matrix product per path
-    and no copy of the path per point. The
-    same formula as one projection per point; BLAS may round the (q . v) products of a many-point product in
-    another last bit than those of a one-point product.
+    first, paths bucketed by their number of points; paths with none are skipped), no copy of the path per
+    point; the compiled kernel, where built, walks the mask directly. Every value is computed elementwise, so
+    each point's result is bit for bit that of one projection per point.
 
     Args:
         points: (P, K, 2) world points.
@@ -265,6 +277,18 @@ def path_from_world_masked(
             prep = _prepare(p_in[rows], None if valid is None else valid[rows], rows.shape)
         else:
             prep = prepared
+    ext = kernels() if len(rows) else None
+    if ext is not None:  # the compiled kernel walks the mask itself: no buckets, no gathers (the same values)
+        at = rows if prepared is not None else np.arange(len(rows), dtype=np.int64)
+        n_b, n_points = prep.seg_len.shape[0], prep.cum.shape[-1]
+        ext.project_masked(
+            len(q), q.shape[1], len(rows), n_b, n_points - 1, n_points, np.ascontiguousarray(q),
+            np.ascontiguousarray(m), rows.astype(np.int64), np.ascontiguousarray(at, dtype=np.int64),
+            np.ascontiguousarray(prep.path[:, 0, :]), np.ascontiguousarray(prep.seg_start),
+            np.ascontiguousarray(prep.seg_vec), np.ascontiguousarray(prep.seg_len), np.ascontiguousarray(prep.cum),
+            np.ascontiguousarray(prep.n_valid, dtype=np.int64), bool(extend_ends), along, cross, segment,
+        )  # fmt: skip
+        return PathCoordinates(along, cross, segment)
     # paths bucketed by their number of points (1, 2, 3-4, 5-8, ...) so that padding stays under half a bucket
     bucket = np.ceil(np.log2(count[rows])).astype(np.int64)
     for b in np.unique(bucket).tolist():
@@ -286,14 +310,17 @@ def path_from_world_masked(
 def _project_prepared(
     q_in: Array, prep: _Prepared, lead: tuple[int, ...], extend_ends: bool, blocked: bool
 ) -> PathCoordinates:
+    ext = kernels() if blocked else None
+    if ext is not None:  # the compiled kernel: the same values, bit for bit
+        return _project_c(ext, q_in, prep, lead, extend_ends)
     q = np.broadcast_to(q_in, lead + q_in.shape[-2:])
+    n_seg = prep.seg_vec.shape[-2]
     origin = prep.path[..., :1, :]  # local origin keeps the expanded distance formula well conditioned
     q = q - origin  # (..., T, 2)
     s0 = prep.seg_start - origin  # (..., S, 2)
     v = prep.seg_vec  # (..., S, 2)
     len2 = prep.seg_len**2  # (..., S)
-    sv = np.einsum("...si,...si->...s", s0, v)  # (..., S)
-    n_seg = v.shape[-2]
+    sv = s0[..., 0] * v[..., 0] + s0[..., 1] * v[..., 1]  # (..., S), elementwise (the C kernel's operations)
     if extend_ends:
         seg_idx = np.arange(n_seg)
         lower = np.broadcast_to(np.where(seg_idx == 0, -np.inf, 0.0), lead + (n_seg,))
@@ -304,7 +331,7 @@ def _project_prepared(
     if blocked:  # the (q . v) products a block at a time: no (..., T, S) array
         k, qv_k = _closest_segment(q, s0, v, len2, sv, lower, upper, prep.seg_valid)
     else:
-        qv = q @ np.swapaxes(v, -1, -2)  # (..., T, S)
+        qv = q[..., :, None, 0] * v[..., None, :, 0] + q[..., :, None, 1] * v[..., None, :, 1]  # (..., T, S)
         k = _closest_segment_dense(q, s0, v, len2, qv, sv, lower, upper, prep.seg_valid)
         qv_k = np.take_along_axis(qv, k[..., None], axis=-1)[..., 0]
     # the closest point on segment k: the same elementwise operations as in the search, so bit for bit the
@@ -325,6 +352,28 @@ def _project_prepared(
     along = ck + tk * lk
     cross = (vk[..., 0] * d[..., 1] - vk[..., 1] * d[..., 0]) / lk
     return PathCoordinates(along, cross, k.astype(np.int64))
+
+
+def _project_c(
+    ext: ModuleType, q_in: Array, prep: _Prepared, lead: tuple[int, ...], extend_ends: bool
+) -> PathCoordinates:
+    """:func:`_project_prepared` by the compiled kernel (``_kernels.c``), bit for bit the numpy result."""
+    n_t, n_points = q_in.shape[-2], prep.cum.shape[-1]
+    n_b = int(np.prod(lead, dtype=np.int64))
+
+    def flat(a: NDArray[Any], tail: tuple[int, ...], dtype: type = np.float64) -> NDArray[Any]:
+        return np.ascontiguousarray(np.broadcast_to(a, lead + tail).reshape((n_b,) + tail), dtype=dtype)
+
+    along, cross = np.empty(lead + (n_t,)), np.empty(lead + (n_t,))
+    segment = np.empty(lead + (n_t,), dtype=np.int64)
+    if n_b and n_t:
+        ext.project(
+            n_b, n_t, n_points - 1, n_points, flat(q_in, (n_t, 2)), flat(prep.path[..., 0, :], (2,)),
+            flat(prep.seg_start, (n_points - 1, 2)), flat(prep.seg_vec, (n_points - 1, 2)),
+            flat(prep.seg_len, (n_points - 1,)), flat(prep.cum, (n_points,)), flat(prep.n_valid, (), np.int64),
+            bool(extend_ends), along, cross, segment,
+        )  # fmt: skip
+    return PathCoordinates(along, cross, segment)
 
 
 def _closest_segment_dense(
@@ -354,10 +403,10 @@ def _closest_segment(
 
     The (T, S) temporaries of a whole batch are far larger than the CPU caches (and, fresh, cost a page fault
     per 4 KiB), so the exhaustive version is memory bound; here every step runs on a block that fits in L2 and
-    reuses its buffers, the (q . v) products included: the batched matrix product runs one path at a time
-    either way, so a block's products are those of the whole batch. Each value is produced by the same IEEE
-    operations on the same operands (only commuted: ``a + b`` as ``b + a``), so the minimum, the ties and the
-    chosen index are identical.
+    reuses its buffers, the (q . v) products included (elementwise ``q0 v0 + q1 v1``, not a matrix product,
+    whose BLAS rounding depends on the shapes and which C cannot reproduce). Each value is produced by the same
+    IEEE operations on the same operands (only commuted: ``a + b`` as ``b + a``), so the minimum, the ties and the
+    chosen index are identical; ``_kernels.c`` computes the same, point by point.
 
     Returns:
         ``(k, qv_k)``: (..., T) the chosen segment and the (q . v) product of each point with it.
@@ -380,8 +429,10 @@ def _closest_segment(
     base = np.arange(min(step, n_b) * n_t, dtype=np.int64) * n_seg  # flat offset of each (b, t) row of a block
     for lo in range(0, n_b, step):
         hi = min(n_b, lo + step)
-        qv = qf[lo:hi] @ np.swapaxes(vf[lo:hi], -1, -2)  # (b, T, S)
-        t = np.subtract(qv, svf[lo:hi, None, :])  # (q . v) - (s0 . v)
+        qv = np.multiply(qf[lo:hi, :, None, 0], vf[lo:hi, None, :, 0])  # (b, T, S): q0 v0 + q1 v1, elementwise
+        t = np.multiply(qf[lo:hi, :, None, 1], vf[lo:hi, None, :, 1])
+        qv += t
+        np.subtract(qv, svf[lo:hi, None, :], out=t)  # (q . v) - (s0 . v)
         t /= len2f[lo:hi, None, :]
         np.maximum(t, lof[lo:hi, None, :], out=t)  # np.clip's values (t is never NaN), twice as fast with
         np.minimum(t, hif[lo:hi, None, :], out=t)  # array bounds; only the sign of a zero t may differ (squared)
