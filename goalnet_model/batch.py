@@ -143,12 +143,26 @@ def _col(table: pa.Table | pa.RecordBatch, name: str) -> Any:
     return table.column(name)
 
 
-def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = None) -> Batch:
+def render_bev(bev: BevConfig, table: pa.Table) -> NDArray[np.float32]:
+    """The (B, C, P, P) BEV raster :func:`batch_from_arrow` draws for these rows (either kind of raster)."""
+    if bev.map_context:
+        return map_bev_rasters(bev, table)
+    batch = batch_from_arrow(table, bev)
+    assert batch.bev is not None
+    out: NDArray[np.float32] = batch.bev.numpy()
+    return out
+
+
+def batch_from_arrow(
+    table: pa.Table | pa.RecordBatch, bev: BevConfig | None = None, bev_image: NDArray[np.float32] | None = None
+) -> Batch:
     """Convert shard rows to a :class:`Batch`.
 
     Args:
         table: rows with the shard schema's columns (any subset of rows).
         bev: when given, also rasterize the baselines' BEV image.
+        bev_image: with ``bev``, the (B, C, P, P) float32 raster of these rows already drawn (e.g. decoded from
+            :class:`~goalnet_model.bev_cache.BevCache`), used instead of drawing it.
 
     Returns:
         The batch (CPU tensors).
@@ -213,11 +227,16 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
 
     rollouts_ac = ragged("goal_rollouts_ac", (T, 2)).astype(np.float32, copy=False)
 
-    bev_image: Tensor | None = None
-    if bev is not None and bev.map_context:
-        bev_image = torch.from_numpy(map_bev_rasters(bev, table))
+    image: Tensor | None = None
+    if bev is not None and bev_image is not None:
+        expected = (rows, bev.channels, bev.size_px, bev.size_px)
+        if bev_image.shape != expected or bev_image.dtype != np.float32:
+            raise ValueError(f"bev_image: expected {expected} float32, got {bev_image.shape} {bev_image.dtype}")
+        image = torch.from_numpy(bev_image)
+    elif bev is not None and bev.map_context:
+        image = torch.from_numpy(map_bev_rasters(bev, table))
     elif bev is not None:
-        bev_image = torch.from_numpy(
+        image = torch.from_numpy(
             bev_rasters(
                 bev,
                 paths_xy,
@@ -256,7 +275,7 @@ def batch_from_arrow(table: pa.Table | pa.RecordBatch, bev: BevConfig | None = N
         target_goal=t(target_goal),
         target_free=t(target_free),
         world_from_actor=t(fixed("world_from_actor", (3,)).astype(np.float64)),
-        bev=bev_image,
+        bev=image,
         scene_id=[str(s) for s in _col(table, "scene_id").to_pylist()],
         sample_id=[str(s) for s in _col(table, "sample_id").to_pylist()],
         actor_id=[str(s) for s in _col(table, "actor_id").to_pylist()],

@@ -28,7 +28,8 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from goalnet_data.shards.dataset import ShardDataset, open_dataset
 from goalnet_data.shards.selection import MIN_EVAL_DISPLACEMENT_M, SELECTION_COLUMNS, Selection, selection_mask
-from goalnet_model.batch import Batch, batch_columns, batch_from_arrow
+from goalnet_model.batch import Batch, batch_columns, batch_from_arrow, render_bev
+from goalnet_model.bev_cache import BevCache
 from goalnet_model.config import BevConfig
 
 __all__ = [
@@ -44,6 +45,10 @@ __all__ = [
     "resolve_device",
     "selection_mask",
 ]
+
+
+ROW_KEY = "__goalnet_row_key"
+"""The column a keyed stream adds to its tables (no shard schema column has this name)."""
 
 
 def holdout_scenes(dataset: ShardDataset, fraction: float) -> frozenset[str]:
@@ -160,6 +165,10 @@ class ShardStream(IterableDataset[Batch]):
         cache_bytes: keep up to this many bytes of decoded, filtered record batches in memory per reader, so
             later epochs skip reading and decompressing (0: off). Workers keep their cache across epochs only
             with persistent workers (:func:`make_loader` makes them persistent).
+        bev_cache_bytes: with ``bev``, keep up to this many bytes of rendered BEV rasters per reader
+            (:class:`~goalnet_model.bev_cache.BevCache`: lossless, binary channels bit-packed, about 50 kB a row
+            at the default 48 px), keyed by row, so later epochs decode a row's raster instead of drawing it;
+            batches are bit-identical with and without it (0: off). Kept across epochs like ``cache_bytes``.
         verify: check the dataset against its manifest now (see the module docstring); False is the opt-out.
         across_ranks: under ``torch.distributed``, each rank reads its own share (the default, for training);
             False: this process reads every selected row (rank 0's validation, anchors every rank computes).
@@ -182,10 +191,13 @@ class ShardStream(IterableDataset[Batch]):
         cache_bytes: int = 0,
         verify: bool = True,
         across_ranks: bool = True,
+        bev_cache_bytes: int = 0,
     ) -> None:
         super().__init__()
         if batch_size < 1:
             raise ValueError(f"ShardStream: batch_size must be >= 1, got {batch_size}")
+        if cache_bytes < 0 or bev_cache_bytes < 0:
+            raise ValueError(f"ShardStream: cache sizes must be >= 0, got {cache_bytes}, {bev_cache_bytes}")
         self.uri = uri
         self.dataset = open_dataset(uri, verify=verify)  # checks the manifest's schema version now, in the parent
         self.dataset.verify_all()  # and every shard, before a row is used (hashed once per process)
@@ -200,8 +212,12 @@ class ShardStream(IterableDataset[Batch]):
         self.epoch = 0
         self.cache_bytes = cache_bytes
         self.ranks = rank_and_world() if across_ranks else (0, 1)  # taken here: workers get a copy
-        self._cache: dict[tuple[int, int, tuple[str, ...] | None], pa.RecordBatch] = {}
+        self._cache: dict[tuple[int, int, tuple[str, ...] | None, bool], pa.RecordBatch] = {}
         self._cached_bytes = 0
+        self.bev_cache_bytes = bev_cache_bytes
+        self._bev_cache: BevCache | None = None  # made on first use, in the process (worker) that uses it
+        # row keys: (record batch number over the whole dataset) << 32 | row in that record batch
+        self._unit_base = np.cumsum([0, *(s.record_batches for s in self.dataset.shards)], dtype=np.int64)
         self._worker_iterations = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -241,6 +257,10 @@ class ShardStream(IterableDataset[Batch]):
             columns: decode only these columns (and the selection's, and ``scene_id``); None: every column.
                 The rows and their order do not depend on it.
         """
+        yield from self._iter_tables(columns, keyed=False)
+
+    def _iter_tables(self, columns: Sequence[str] | None, keyed: bool) -> Iterator[pa.Table]:
+        """:meth:`iter_tables`; ``keyed`` adds the int64 column :data:`ROW_KEY` (the row's key, see ``_unit_base``)."""
         wanted = None if columns is None else tuple(columns)
         slot, readers = reader_slot(self.ranks)
         epoch = self._current_epoch()
@@ -252,7 +272,7 @@ class ShardStream(IterableDataset[Batch]):
             parts: list[pa.RecordBatch] = []
             kept: list[NDArray[np.int64] | None] = []  # the selected rows of each part; None: all of them
             for shard, b in units[start : start + self.shuffle_buffer]:
-                cached = self._cache.get((shard, b, wanted))
+                cached = self._cache.get((shard, b, wanted, keyed))
                 if cached is not None:
                     parts.append(cached)
                     kept.append(None)
@@ -260,6 +280,9 @@ class ShardStream(IterableDataset[Batch]):
                 if shard not in readers_open:
                     readers_open[shard] = self._open(shard, wanted)
                 rb = self.dataset.get_batch(readers_open[shard], shard, b)
+                if keyed:
+                    key0 = int(self._unit_base[shard] + b) << 32
+                    rb = rb.append_column(ROW_KEY, pa.array(key0 + np.arange(rb.num_rows, dtype=np.int64)))
                 keep = selection_mask(rb, self.selection)
                 scene_keep = self.scene_filter.mask(rb)
                 if scene_keep is not None:
@@ -271,7 +294,7 @@ class ShardStream(IterableDataset[Batch]):
                     continue
                 rb = rb.filter(keep)
                 if self._cached_bytes + rb.nbytes <= self.cache_bytes:
-                    self._cache[(shard, b, wanted)] = rb
+                    self._cache[(shard, b, wanted, keyed)] = rb
                     self._cached_bytes += rb.nbytes
                 parts.append(rb)
                 kept.append(None)
@@ -300,8 +323,18 @@ class ShardStream(IterableDataset[Batch]):
             yield carry
 
     def __iter__(self) -> Iterator[Batch]:
-        for table in self.iter_tables(batch_columns(self.bev)):  # the columns the batch reads, no others
-            yield batch_from_arrow(table, self.bev)
+        columns = batch_columns(self.bev)  # the columns the batch reads, no others
+        if self.bev is None or not self.bev_cache_bytes:
+            for table in self.iter_tables(columns):
+                yield batch_from_arrow(table, self.bev)
+            return
+        if self._bev_cache is None:
+            self._bev_cache = BevCache(self.bev, self.bev_cache_bytes)
+        for table in self._iter_tables(columns, keyed=True):
+            keys = np.asarray(table.column(ROW_KEY).to_numpy(), dtype=np.int64)
+            table = table.drop_columns([ROW_KEY]).combine_chunks()
+            image = self._bev_cache.rasters(table, keys, render_bev)
+            yield batch_from_arrow(table, self.bev, bev_image=image)
 
 
 def make_loader(stream: ShardStream, num_workers: int = 0) -> DataLoader[Batch]:
