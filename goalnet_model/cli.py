@@ -139,6 +139,13 @@ def train_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--bev-dropout", type=float, default=0.0, help="BEV baselines: dropout on the encoder's features (default 0)"
     )
+    p.add_argument(
+        "--bev-cache-mb",
+        type=int,
+        default=None,
+        help="BEV baselines: MiB of rendered BEV rasters kept per loader worker across epochs, lossless (0: redraw "
+        "every epoch; default: TrainConfig's)",
+    )
     p.add_argument("--weight-decay", type=float, default=None, help="AdamW weight decay (default: TrainConfig's)")
     p.add_argument("--covernet-epsilon", type=float, default=2.0, help="CoverNet coverage tolerance, m")
     group = p.add_mutually_exclusive_group()
@@ -178,6 +185,7 @@ def _train(args: argparse.Namespace) -> int:
         ("bev_lane_dilation", "bev_lane_dilation"),
         ("bev_neighbor_drop", "bev_neighbor_drop"),
         ("weight_decay", "weight_decay"),
+        ("bev_cache_mb", "bev_cache_mb"),
     ):
         if getattr(args, flag) is not None:
             cfg = dataclasses.replace(cfg, **{field: getattr(args, flag)})

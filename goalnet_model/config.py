@@ -224,6 +224,10 @@ class TrainConfig:
         shuffle_buffer: record batches mixed per shuffle group.
         anchor_samples: training futures used to fit MultiPath anchors / the CoverNet set.
         cache_mb: decoded training rows kept in memory per reader across epochs (0: read every epoch).
+        bev_cache_mb: BEV baselines only: rendered BEV rasters of training rows kept in memory per reader across
+            epochs (:class:`goalnet_model.bev_cache.BevCache`, lossless: training is bit-identical with and
+            without it; about 52 kB a row at the default 48 px, so 1024 MiB hold about 20k rows). 0: redraw
+            every row every epoch.
         observation_noise_m: training-time augmentation (not in the paper): per-axis standard deviation, metres,
             of Gaussian noise added to every past history point of a training row, with the row's velocity,
             acceleration, speed and kinematic rollouts recomputed from the noisy points
@@ -259,6 +263,7 @@ class TrainConfig:
     shuffle_buffer: int = 8
     anchor_samples: int = 20000
     cache_mb: int = 2048
+    bev_cache_mb: int = 1024
     observation_noise_m: float = 0.0
     acceleration_noise_mps2: float = 0.0
     bev_group_dropout: float = 0.0
@@ -278,6 +283,8 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig: {name} must be a probability in [0, 1], got {getattr(self, name)}")
         if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0 or self.max_steps < 0 or self.val_every < 0:
             raise ValueError(f"TrainConfig: epochs, batch_size >= 1, lr > 0, max_steps, val_every >= 0: {self}")
+        if self.cache_mb < 0 or self.bev_cache_mb < 0:
+            raise ValueError(f"TrainConfig: cache_mb and bev_cache_mb must be >= 0: {self}")
         if not 0.0 <= self.val_fraction < 1.0 or self.num_workers < 0 or self.shuffle_buffer < 1:
             raise ValueError(f"TrainConfig: val_fraction in [0, 1), num_workers >= 0, shuffle_buffer >= 1: {self}")
 

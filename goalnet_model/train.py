@@ -209,6 +209,7 @@ def _train(
         drop_last=False,  # every rank's short last batch is trained on: the ranks together cover the selection
         cache_bytes=cfg.cache_mb << 20,
         verify=verify,
+        bev_cache_bytes=cfg.bev_cache_mb << 20,  # lossless; bev_augment works on the rendered batch after it
     )
     val_stream: ShardStream | None = None
     if val_shards or held:

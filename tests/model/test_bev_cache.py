@@ -1,0 +1,147 @@
+"""The rendered-BEV cache: lossless (bit for bit), bounded by its budget, and invisible to training."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import torch
+from numpy.typing import NDArray
+
+from goalnet_data.shards.dataset import open_dataset
+from goalnet_model.batch import render_bev
+from goalnet_model.bev import map_bev_rasters
+from goalnet_model.bev_cache import BevCache, binary_channels
+from goalnet_model.config import BevChannel, BevConfig, ModelConfig, ModelKind, TrainConfig
+from goalnet_model.loader import Selection, ShardStream
+
+
+def _rows(toy_shards: Path, n: int = 96) -> pa.Table:
+    return open_dataset(str(toy_shards)).read_all().slice(0, n).combine_chunks()
+
+
+def _bits(a: NDArray[np.float32] | torch.Tensor) -> NDArray[np.uint32]:
+    arr = a.numpy() if isinstance(a, torch.Tensor) else a
+    out: NDArray[np.uint32] = np.ascontiguousarray(arr).view(np.uint32)
+    return out
+
+
+@pytest.mark.parametrize("map_context", [True, False])
+def test_cached_rasters_are_bit_identical_hits_misses_and_mixed(toy_shards: Path, map_context: bool) -> None:
+    cfg = BevConfig(map_context=map_context)
+    table = _rows(toy_shards)
+    fresh = render_bev(cfg, table)
+    assert (fresh != 0).any(axis=(0, 2, 3)).sum() >= (8 if map_context else 3), "the rows draw many channels"
+    cache = BevCache(cfg, 1 << 30)
+    keys = np.arange(table.num_rows, dtype=np.int64) * 7 + 3
+    first = cache.rasters(table.slice(0, 40), keys[:40], render_bev)  # all misses
+    assert cache.misses == 40 and cache.hits == 0 and len(cache) == 40
+    mixed = cache.rasters(table, keys, render_bev)  # 40 hits, 56 misses rendered from a subset of the rows
+    assert cache.hits == 40 and cache.misses == 96
+    again = cache.rasters(table, keys, render_bev)  # all hits
+    assert cache.hits == 136
+    order = np.random.default_rng(0).permutation(table.num_rows)
+    shuffled = cache.rasters(table.take(pa.array(order)), keys[order], render_bev)
+    assert np.array_equal(_bits(first), _bits(fresh[:40]))
+    for out in (mixed, again):
+        assert out.dtype == np.float32 and np.array_equal(_bits(out), _bits(fresh))
+    assert np.array_equal(_bits(shuffled), _bits(fresh[order]))
+
+
+def test_rows_with_non_binary_values_in_binary_channels_are_kept_whole(toy_shards: Path) -> None:
+    cfg = BevConfig()
+    table = _rows(toy_shards, 8)
+    planted = map_bev_rasters(cfg, table)
+    planted[1, BevChannel.VEHICLE_LANE, 3, 4] = -0.0  # == 0.0, but not its bits
+    planted[2, BevChannel.DRIVABLE_AREA, 0, 0] = np.nan
+    planted[3, BevChannel.ACTOR_BOX, 5, 5] = 0.5
+    planted[4, BevChannel.LANE_COS, 6, 6] = -0.0  # a float channel keeps any value in the packed form
+    cache = BevCache(cfg, 1 << 30)
+    keys = np.arange(8, dtype=np.int64)
+    cache.rasters(table, keys, lambda c, t: planted[: t.num_rows].copy())
+    assert len(cache._whole) == 3 and len(cache._slot) == 5
+    out = cache.rasters(table, keys, lambda c, t: pytest.fail("every row is cached"))
+    assert np.array_equal(_bits(out), _bits(planted))
+
+
+def test_the_budget_bounds_what_is_stored(toy_shards: Path) -> None:
+    cfg = BevConfig()
+    table = _rows(toy_shards, 64)
+    probe = BevCache(cfg, 0)
+    budget = 10 * probe.row_bytes + probe.row_bytes // 2
+    cache = BevCache(cfg, budget)
+    keys = np.arange(64, dtype=np.int64)
+    for _ in range(3):
+        out = cache.rasters(table, keys, render_bev)
+        assert np.array_equal(_bits(out), _bits(render_bev(cfg, table)))
+    assert len(cache) == 10 and cache.stored_bytes <= budget
+    assert cache.hits == 2 * 10 and cache.misses == 64 + 2 * 54
+    assert len(BevCache(cfg, 0)) == 0
+    with pytest.raises(ValueError, match="max_bytes"):
+        BevCache(cfg, -1)
+    with pytest.raises(ValueError, match="keys"):
+        cache.rasters(table, keys[:3], render_bev)
+
+
+def test_binary_channels_are_the_ones_the_renderer_writes_ones_into(toy_shards: Path) -> None:
+    for cfg in (BevConfig(), BevConfig(map_context=False)):
+        image = render_bev(cfg, _rows(toy_shards, 128))
+        for c in range(cfg.channels):
+            values = np.unique(image[:, c])
+            if c in binary_channels(cfg):
+                assert set(values.tolist()) <= {0.0, 1.0}, (cfg.map_context, c)
+        floats = [c for c in range(cfg.channels) if c not in binary_channels(cfg)]
+        assert any(len(np.unique(image[:, c])) > 2 for c in floats), "float channels hold other values"
+
+
+@pytest.mark.parametrize("map_context", [True, False])
+def test_stream_batches_are_identical_with_and_without_the_bev_cache(toy_shards: Path, map_context: bool) -> None:
+    cfg = BevConfig(map_context=map_context)
+    plain = ShardStream(str(toy_shards), 48, Selection.TRAIN, shuffle=True, bev=cfg)
+    cached = ShardStream(str(toy_shards), 48, Selection.TRAIN, shuffle=True, bev=cfg, cache_bytes=1 << 28,
+                         bev_cache_bytes=1 << 28)  # fmt: skip
+    for epoch in range(3):
+        plain.set_epoch(epoch)
+        cached.set_epoch(epoch)
+        rows = 0
+        for a, b in zip(plain, cached, strict=True):
+            assert a.bev is not None and b.bev is not None
+            assert np.array_equal(_bits(a.bev), _bits(b.bev))
+            assert a.actor_id == b.actor_id and torch.equal(a.goal_rasters, b.goal_rasters)
+            rows += len(a)
+        assert rows > 100
+    assert cached._bev_cache is not None and cached._bev_cache.hits == 2 * rows
+
+
+def test_training_is_bit_identical_with_and_without_the_bev_cache(
+    toy_shards: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two epochs of MTP with the BEV augmentation on: the second epoch reads the cache, the weights agree."""
+    from goalnet_model.checkpoint import load_checkpoint
+    from goalnet_model.train import train
+
+    decoded: list[int] = []
+    decode = BevCache._decode
+
+    def counting(self: BevCache, slots: NDArray[np.int64]) -> NDArray[np.float32]:
+        decoded.append(len(slots))
+        return decode(self, slots)
+
+    monkeypatch.setattr(BevCache, "_decode", counting)
+    base = TrainConfig(model=ModelConfig(kind=ModelKind.MTP), epochs=2, max_steps=24, batch_size=48,
+                       bev_group_dropout=0.2, bev_lane_dilation=0.3, bev_neighbor_drop=0.2)  # fmt: skip
+    assert base.bev_cache_mb > 0, "on by default"
+    weights = []
+    for name, cfg in (("on", base), ("off", dataclasses.replace(base, bev_cache_mb=0))):
+        train(str(toy_shards), tmp_path / name, cfg, device_name="cpu", progress=False)
+        weights.append(load_checkpoint(tmp_path / name)[1]["model"])
+        if name == "on":
+            assert sum(decoded) > 0, "the second epoch is served from the cache"
+            hits = sum(decoded)
+    assert sum(decoded) == hits, "no cache without bev_cache_mb"
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    with pytest.raises(ValueError, match="bev_cache_mb"):
+        TrainConfig(bev_cache_mb=-1)
