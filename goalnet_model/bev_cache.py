@@ -5,42 +5,53 @@ training stream renders each row once and reuses the raster in later epochs. The
 (:func:`goalnet_model.augment.bev_augment`) works on the rendered batch after the loader, so it needs no bypass:
 every epoch still draws its own perturbation from the cached raster.
 
-Storage is compact and lossless: the channels the renderer only ever writes 1.0 into (:func:`binary_channels`)
-are bit-packed (1 bit a pixel), the others are kept as float32. A row whose "binary" channels hold any value whose
-bits are not those of 0.0 or 1.0 (never, from this renderer; NaN, -0.0 or anything else would be) is stored whole
-as float32 instead, so the decoded raster is always bit-identical to a fresh render. The cache stops admitting rows
-once its byte budget is used up (rows already in it stay; the rest are rendered every epoch).
+Storage is sparse and lossless: per row, the flat positions of the pixels whose bits are those of 1.0 (most of a
+raster's drawn pixels: every binary channel), and the positions and float32 values of the other non-zero pixels
+(lane directions, speeds, history fades; -0.0 and NaN included, by their bits). Decoding fills a zeroed raster, so
+a cached raster is bit-identical to a fresh render whatever it holds. A real nuScenes-mini row takes about 10 kB
+(2,300 ones, 900 other values, 48 px, 19 channels) instead of 175 kB. The cache stops admitting rows once its byte
+budget is used up (rows already in it stay; the rest are rendered every epoch).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
-from goalnet_model.config import BevChannel, BevConfig
+from goalnet_model.config import BevConfig
 
 _ONE_BITS = np.float32(1.0).view(np.uint32)
 
 Renderer = Callable[[BevConfig, pa.Table], NDArray[np.float32]]
 
-_MAP_FLOAT_CHANNELS = (
-    BevChannel.LANE_COS,
-    BevChannel.LANE_SIN,
-    BevChannel.NEIGHBOR_SPEED,
-    BevChannel.NEIGHBOR_HISTORY,
-    BevChannel.ACTOR_HISTORY,
-)
-_LEGACY_BINARY = (0, 1)  # goal paths, neighbour occupancy (speed / 10 and the faded history are not binary)
 
+class _Arena:
+    """An append-only flat array that grows by doubling."""
 
-def binary_channels(cfg: BevConfig) -> tuple[int, ...]:
-    """The channels of ``cfg``'s raster whose pixels are only ever 0.0 or 1.0 (bit-packed in the cache)."""
-    if not cfg.map_context:
-        return _LEGACY_BINARY
-    return tuple(int(c) for c in BevChannel if c not in _MAP_FLOAT_CHANNELS)
+    def __init__(self, dtype: Any) -> None:
+        self.data: NDArray[Any] = np.zeros(0, dtype=dtype)
+        self.used = 0
+
+    def append(self, values: NDArray[Any]) -> None:
+        need = self.used + len(values)
+        if need > len(self.data):
+            grown = np.zeros(max(need, 2 * len(self.data), 4096), dtype=self.data.dtype)
+            grown[: self.used] = self.data[: self.used]
+            self.data = grown
+        self.data[self.used : need] = values
+        self.used = need
+
+    def gather(self, start: NDArray[np.int64], count: NDArray[np.int64]) -> NDArray[Any]:
+        """The spans ``[start, start + count)`` one after the other."""
+        total = int(count.sum())
+        index = np.arange(total, dtype=np.int64)
+        index += np.repeat(start - (np.cumsum(count) - count), count)
+        out: NDArray[Any] = self.data[index]
+        return out
 
 
 class BevCache:
@@ -51,7 +62,7 @@ class BevCache:
         max_bytes: byte budget of the stored rasters (0: store nothing; every call renders).
 
     Attributes:
-        stored_bytes: bytes held (packed bits, float channels and whole rows kept as float32).
+        stored_bytes: bytes held (positions and values; the per-row bookkeeping, 40 bytes a row, excluded).
         hits / misses: rows served from the cache / rendered, over the cache's life.
     """
 
@@ -60,23 +71,20 @@ class BevCache:
             raise ValueError(f"BevCache: max_bytes must be >= 0, got {max_bytes}")
         self.cfg = cfg
         self.max_bytes = max_bytes
-        self.channels = cfg.channels
-        self.binary = np.array(binary_channels(cfg), dtype=np.int64)
-        self.floats = np.array([c for c in range(self.channels) if c not in set(self.binary.tolist())], np.int64)
-        self.plane = cfg.size_px * cfg.size_px
-        self.bits_bytes = (self.channels * self.plane + 7) // 8  # every channel (float channels' bits 0)
-        self.row_bytes = self.bits_bytes + len(self.floats) * self.plane * 4
-        self._slot: dict[int, int] = {}  # key -> slot in the arenas (packed rows)
-        self._whole: dict[int, NDArray[np.float32]] = {}  # key -> (C, P, P) float32, rows stored unpacked
-        self._bits = np.zeros((0, self.bits_bytes), dtype=np.uint8)
-        self._float = np.zeros((0, len(self.floats), cfg.size_px, cfg.size_px), dtype=np.float32)
-        self._used = 0
+        self.shape = (cfg.channels, cfg.size_px, cfg.size_px)
+        self.row_size = cfg.channels * cfg.size_px * cfg.size_px
+        pos_type = np.uint16 if self.row_size <= 1 << 16 else np.uint32
+        self._ones = _Arena(pos_type)  # flat positions of the 1.0 pixels
+        self._pos = _Arena(pos_type)  # flat positions of the other non-zero pixels
+        self._val = _Arena(np.float32)  # and their values
+        self._slot: dict[int, int] = {}  # key -> slot
+        self._spans = _Arena(np.int64)  # 4 per slot: ones start, ones count, values start, values count
         self.stored_bytes = 0
         self.hits = 0
         self.misses = 0
 
     def __len__(self) -> int:
-        return len(self._slot) + len(self._whole)
+        return len(self._slot)
 
     def rasters(self, table: pa.Table, keys: NDArray[np.int64], render: Renderer) -> NDArray[np.float32]:
         """The (B, C, P, P) float32 raster of every row of ``table`` (row i has key ``keys[i]``).
@@ -84,88 +92,76 @@ class BevCache:
         Rows already stored are decoded; the others are rendered with ``render(cfg, rows)`` (one call for all of
         them) and stored while the budget allows.
         """
-        p = self.cfg.size_px
         rows = table.num_rows
         if len(keys) != rows:
             raise ValueError(f"BevCache: {len(keys)} keys for {rows} rows")
         key_list = [int(k) for k in keys]
         slots = np.array([self._slot.get(k, -1) for k in key_list], dtype=np.int64)
-        whole = [i for i, k in enumerate(key_list) if slots[i] < 0 and k in self._whole]
-        miss = np.array([i for i, k in enumerate(key_list) if slots[i] < 0 and k not in self._whole], np.int64)
+        miss = np.flatnonzero(slots < 0)
         self.misses += len(miss)
         self.hits += rows - len(miss)
         if len(miss) == rows:  # nothing stored: the render is the answer
             out = render(self.cfg, table)
             self._store(key_list, out)
             return out
-        packed = np.flatnonzero(slots >= 0)
-        if len(packed) == rows:  # the common case: the whole batch from the cache
+        if not len(miss):  # the common case: the whole batch from the cache
             return self._decode(slots)
-        out = np.empty((rows, self.channels, p, p), dtype=np.float32)
-        if len(packed):
-            out[packed] = self._decode(slots[packed])
-        for i in whole:
-            out[i] = self._whole[key_list[i]]
-        if len(miss):
-            fresh = render(self.cfg, table.take(pa.array(miss)))
-            out[miss] = fresh
-            self._store([key_list[i] for i in miss.tolist()], fresh)
+        hit = np.flatnonzero(slots >= 0)
+        out = np.empty((rows, *self.shape), dtype=np.float32)
+        out[hit] = self._decode(slots[hit])
+        fresh = render(self.cfg, table.take(pa.array(miss)))
+        out[miss] = fresh
+        self._store([key_list[i] for i in miss.tolist()], fresh)
         return out
 
     def _decode(self, slots: NDArray[np.int64]) -> NDArray[np.float32]:
-        """(S,) arena slots -> (S, C, P, P) float32 rasters.
-
-        The packed bits span every channel (the float channels' bits are 0), so one unpack and one contiguous
-        uint8 -> float32 conversion make the whole raster; the float channels are copied over it.
-        """
-        p = self.cfg.size_px
-        bits = np.unpackbits(self._bits[slots], axis=1, count=self.channels * self.plane)
-        out: NDArray[np.float32] = bits.astype(np.float32).reshape(len(slots), self.channels, p, p)
-        for j, c in enumerate(self.floats.tolist()):
-            out[:, c] = self._float[slots, j]
-        return out
+        """(S,) slots -> (S, C, P, P) float32 rasters: zeros, then the stored pixels."""
+        n = len(slots)
+        spans = self._spans.data.reshape(-1, 4)[slots]
+        out = np.zeros(n * self.row_size, dtype=np.float32)
+        base = np.arange(n, dtype=np.int64) * self.row_size
+        index = self._ones.gather(spans[:, 0], spans[:, 1]).astype(np.int64)
+        index += np.repeat(base, spans[:, 1])
+        out[index] = 1.0
+        index = self._pos.gather(spans[:, 2], spans[:, 3]).astype(np.int64)
+        index += np.repeat(base, spans[:, 3])
+        out[index] = self._val.gather(spans[:, 2], spans[:, 3])
+        return out.reshape(n, *self.shape)
 
     def _store(self, keys: list[int], image: NDArray[np.float32]) -> None:
         """Keep the rasters of new ``keys`` (B,) / ``image`` (B, C, P, P) while the budget allows."""
-        room = (self.max_bytes - self.stored_bytes) // self.row_bytes
-        if room <= 0 or not keys:
+        if self.stored_bytes >= self.max_bytes:
             return
         first: dict[int, int] = {}  # each new key once (its first row)
         for i, k in enumerate(keys):
-            if k not in self._slot and k not in self._whole and k not in first:
+            if k not in self._slot and k not in first:
                 first[k] = i
-        new = list(first.values())[: int(room)]
-        if not new:
+        if not first:
             return
-        sel = np.array(new, dtype=np.int64)
-        rows = image[sel]
-        code = rows[:, self.binary].reshape(len(sel), -1).view(np.uint32)
-        ok = ((code == 0) | (code == _ONE_BITS)).all(axis=1)  # exact bit patterns: -0.0 and NaN are not binary
-        good = sel[ok]
-        if len(good):
-            need = self._used + len(good)
-            if need > len(self._bits):
-                self._grow(need)
-            at = np.arange(self._used, need)
-            ones = rows[ok].view(np.uint32) == _ONE_BITS
-            ones[:, self.floats] = False
-            self._bits[at] = np.packbits(ones.reshape(len(good), -1), axis=1)
-            self._float[at] = image[good][:, self.floats]
-            for i, slot in zip(good.tolist(), at.tolist(), strict=True):
-                self._slot[keys[i]] = slot
-            self._used = need
-            self.stored_bytes += len(good) * self.row_bytes
-        for i in sel[~ok].tolist():
-            if self.stored_bytes + image[i].nbytes > self.max_bytes:
-                break
-            self._whole[keys[i]] = image[i].copy()
-            self.stored_bytes += image[i].nbytes
-
-    def _grow(self, need: int) -> None:
-        capacity = max(self.max_bytes // self.row_bytes, 1)
-        size = min(max(need, 2 * len(self._bits), 256), capacity)
-        bits = np.zeros((size, self.bits_bytes), dtype=np.uint8)
-        bits[: self._used] = self._bits[: self._used]
-        floats = np.zeros((size, *self._float.shape[1:]), dtype=np.float32)
-        floats[: self._used] = self._float[: self._used]
-        self._bits, self._float = bits, floats
+        sel = np.fromiter(first.values(), dtype=np.int64, count=len(first))
+        code = np.ascontiguousarray(image[sel]).reshape(len(sel), -1).view(np.uint32)
+        one = code == _ONE_BITS
+        other = (code != 0) & ~one
+        one_rows, one_pos = np.nonzero(one)
+        val_rows, val_pos = np.nonzero(other)
+        n_one = np.bincount(one_rows, minlength=len(sel))
+        n_val = np.bincount(val_rows, minlength=len(sel))
+        size = n_one * self._ones.data.itemsize + n_val * (self._pos.data.itemsize + 4)
+        fits = int(np.searchsorted(np.cumsum(size), self.max_bytes - self.stored_bytes, side="right"))
+        if fits == 0:
+            return
+        take_one = int(n_one[:fits].sum())
+        take_val = int(n_val[:fits].sum())
+        spans = np.empty((fits, 4), dtype=np.int64)
+        spans[:, 0] = self._ones.used + np.cumsum(n_one[:fits]) - n_one[:fits]
+        spans[:, 1] = n_one[:fits]
+        spans[:, 2] = self._pos.used + np.cumsum(n_val[:fits]) - n_val[:fits]
+        spans[:, 3] = n_val[:fits]
+        self._ones.append(one_pos[:take_one].astype(self._ones.data.dtype))
+        self._pos.append(val_pos[:take_val].astype(self._pos.data.dtype))
+        self._val.append(code[val_rows[:take_val], val_pos[:take_val]].view(np.float32))
+        slot0 = self._spans.used // 4
+        self._spans.append(spans.reshape(-1))
+        for j, k in enumerate(list(first)[:fits]):
+            self._slot[k] = slot0 + j
+        self.stored_bytes += int(size[:fits].sum())

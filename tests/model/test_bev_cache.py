@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from goalnet_data.shards.dataset import open_dataset
 from goalnet_model.batch import render_bev
 from goalnet_model.bev import map_bev_rasters
-from goalnet_model.bev_cache import BevCache, binary_channels
+from goalnet_model.bev_cache import BevCache
 from goalnet_model.config import BevChannel, BevConfig, ModelConfig, ModelKind, TrainConfig
 from goalnet_model.loader import Selection, ShardStream
 
@@ -29,13 +29,17 @@ def _bits(a: NDArray[np.float32] | torch.Tensor) -> NDArray[np.uint32]:
     return out
 
 
-@pytest.mark.parametrize("map_context", [True, False])
-def test_cached_rasters_are_bit_identical_hits_misses_and_mixed(toy_shards: Path, map_context: bool) -> None:
-    cfg = BevConfig(map_context=map_context)
+@pytest.mark.parametrize(
+    "cfg",
+    [BevConfig(), BevConfig(map_context=False), BevConfig(size_px=64, ahead_m=40.0)],
+    ids=["map", "legacy", "64px"],
+)
+def test_cached_rasters_are_bit_identical_hits_misses_and_mixed(toy_shards: Path, cfg: BevConfig) -> None:
     table = _rows(toy_shards)
     fresh = render_bev(cfg, table)
-    assert (fresh != 0).any(axis=(0, 2, 3)).sum() >= (8 if map_context else 3), "the rows draw many channels"
+    assert (fresh != 0).any(axis=(0, 2, 3)).sum() >= (8 if cfg.map_context else 3), "the rows draw many channels"
     cache = BevCache(cfg, 1 << 30)
+    assert cache._ones.data.dtype == (np.uint16 if cfg.size_px < 64 else np.uint32)
     keys = np.arange(table.num_rows, dtype=np.int64) * 7 + 3
     first = cache.rasters(table.slice(0, 40), keys[:40], render_bev)  # all misses
     assert cache.misses == 40 and cache.hits == 0 and len(cache) == 40
@@ -51,18 +55,23 @@ def test_cached_rasters_are_bit_identical_hits_misses_and_mixed(toy_shards: Path
     assert np.array_equal(_bits(shuffled), _bits(fresh[order]))
 
 
-def test_rows_with_non_binary_values_in_binary_channels_are_kept_whole(toy_shards: Path) -> None:
+def test_any_float32_bits_survive_the_cache(toy_shards: Path) -> None:
+    """Not only what the renderer draws: -0.0, NaN payloads, infinities, subnormals and 1.0 in any channel."""
     cfg = BevConfig()
     table = _rows(toy_shards, 8)
     planted = map_bev_rasters(cfg, table)
     planted[1, BevChannel.VEHICLE_LANE, 3, 4] = -0.0  # == 0.0, but not its bits
     planted[2, BevChannel.DRIVABLE_AREA, 0, 0] = np.nan
+    planted[2, BevChannel.DRIVABLE_AREA, 0, 1:3] = np.array([0x7FC12345, 0xFF800001], np.uint32).view(np.float32)
     planted[3, BevChannel.ACTOR_BOX, 5, 5] = 0.5
-    planted[4, BevChannel.LANE_COS, 6, 6] = -0.0  # a float channel keeps any value in the packed form
+    planted[3, BevChannel.ACTOR_BOX, 5, 6] = -np.inf
+    planted[4, BevChannel.LANE_COS, 6, 6] = 1.0
+    planted[5, BevChannel.NEIGHBOR_SPEED] = np.random.default_rng(0).normal(size=planted.shape[2:])
+    planted[6, :, 7, 7] = np.float32(1e-45)
     cache = BevCache(cfg, 1 << 30)
     keys = np.arange(8, dtype=np.int64)
     cache.rasters(table, keys, lambda c, t: planted[: t.num_rows].copy())
-    assert len(cache._whole) == 3 and len(cache._slot) == 5
+    assert len(cache) == 8
     out = cache.rasters(table, keys, lambda c, t: pytest.fail("every row is cached"))
     assert np.array_equal(_bits(out), _bits(planted))
 
@@ -70,31 +79,27 @@ def test_rows_with_non_binary_values_in_binary_channels_are_kept_whole(toy_shard
 def test_the_budget_bounds_what_is_stored(toy_shards: Path) -> None:
     cfg = BevConfig()
     table = _rows(toy_shards, 64)
-    probe = BevCache(cfg, 0)
-    budget = 10 * probe.row_bytes + probe.row_bytes // 2
+    fresh = render_bev(cfg, table)
+    probe = BevCache(cfg, 1 << 30)
+    probe.rasters(table, np.arange(64, dtype=np.int64), render_bev)
+    per_row = probe.stored_bytes / 64
+    assert 0 < per_row < fresh[0].nbytes / 4, "sparse: a fraction of the float32 raster"
+    budget = int(10.5 * per_row)
     cache = BevCache(cfg, budget)
     keys = np.arange(64, dtype=np.int64)
     for _ in range(3):
         out = cache.rasters(table, keys, render_bev)
-        assert np.array_equal(_bits(out), _bits(render_bev(cfg, table)))
-    assert len(cache) == 10 and cache.stored_bytes <= budget
-    assert cache.hits == 2 * 10 and cache.misses == 64 + 2 * 54
-    assert len(BevCache(cfg, 0)) == 0
+        assert np.array_equal(_bits(out), _bits(fresh))
+    stored = len(cache)
+    assert 5 <= stored <= 20 and 0 < cache.stored_bytes <= budget
+    assert cache.hits == 2 * stored and cache.misses == 64 + 2 * (64 - stored)
+    empty = BevCache(cfg, 0)
+    empty.rasters(table, keys, render_bev)
+    assert len(empty) == 0 and empty.stored_bytes == 0
     with pytest.raises(ValueError, match="max_bytes"):
         BevCache(cfg, -1)
     with pytest.raises(ValueError, match="keys"):
         cache.rasters(table, keys[:3], render_bev)
-
-
-def test_binary_channels_are_the_ones_the_renderer_writes_ones_into(toy_shards: Path) -> None:
-    for cfg in (BevConfig(), BevConfig(map_context=False)):
-        image = render_bev(cfg, _rows(toy_shards, 128))
-        for c in range(cfg.channels):
-            values = np.unique(image[:, c])
-            if c in binary_channels(cfg):
-                assert set(values.tolist()) <= {0.0, 1.0}, (cfg.map_context, c)
-        floats = [c for c in range(cfg.channels) if c not in binary_channels(cfg)]
-        assert any(len(np.unique(image[:, c])) > 2 for c in floats), "float channels hold other values"
 
 
 @pytest.mark.parametrize("map_context", [True, False])
