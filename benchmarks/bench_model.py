@@ -7,7 +7,10 @@ Usage::
 
 Without ``--shards`` it builds toy shards (goalnet_data.testing.ToySource) in a temporary directory. The
 requirement checked: data loading is at least 10x the training step throughput (``loader / train``), per model
-(GoalNet-1T/2T read path rasters; MTP, MultiPath and CoverNet also rasterize the BEV image in the loader). It
+(GoalNet-1T/2T read path rasters; MTP, MultiPath and CoverNet also rasterize the BEV image in the loader; the
+``_cached`` loader keeps decoded rows and, for the BEV models, the rendered rasters across epochs
+(``ShardStream(cache_bytes=..., bev_cache_bytes=...)``, goalnet-train's defaults), so
+``<model>_loader_cached_over_train`` is the ratio training sees from its second epoch on). It
 also times the map BEV rasterization alone (``bev_map_raster_only_samples_per_s_cpu``, process CPU time on one
 thread, median of 7 passes, target >= 10k per core) and batch assembly without BEV, with the map BEV and with
 the older goal-path-only BEV, in the same run (the goal-path raster's own rate is derived from the last two).
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import json
 import sys
 import tempfile
@@ -47,7 +51,7 @@ from goalnet_data.shards.dataset import open_dataset
 from goalnet_data.testing import ToySource
 from goalnet_model.batch import Batch, batch_from_arrow
 from goalnet_model.bev import map_bev_rasters
-from goalnet_model.config import BevConfig, ModelConfig, ModelKind
+from goalnet_model.config import BevConfig, ModelConfig, ModelKind, TrainConfig
 from goalnet_model.loader import Selection, ShardStream, resolve_device
 from goalnet_model.models import build_model
 
@@ -57,15 +61,22 @@ def loader_rates(
 ) -> list[float]:
     """Rows/s of each loader module's stream (``goalnet_model.loader`` or :func:`load_reference`'s).
 
-    After a first epoch (which fills the cache when ``cached``: decoded rows kept in memory), ``epochs`` more are
+    After a first epoch (which fills the caches when ``cached``: decoded rows kept in memory and, with ``bev``, the
+    rendered BEV rasters where the module's stream has ``bev_cache_bytes``, at goalnet-train's default budget:
+    what training does by default), ``epochs`` more are
     timed (wall clock: workers are other processes), the modules' epochs interleaved so that all see the same
     machine load; each module's best epoch counts (a shared machine only ever slows an epoch down).
     """
     cfg = ModelConfig().bev if bev else None
     cache = (1 << 31) if cached else 0
-    streams = [
-        m.ShardStream(uri, batch_size, Selection.TRAIN, shuffle=True, bev=cfg, cache_bytes=cache) for m in modules
-    ]
+    streams = []
+    for m in modules:
+        extra = {}
+        if cached and bev and "bev_cache_bytes" in inspect.signature(m.ShardStream).parameters:
+            extra["bev_cache_bytes"] = TrainConfig().bev_cache_mb << 20  # goalnet-train's default
+        streams.append(
+            m.ShardStream(uri, batch_size, Selection.TRAIN, shuffle=True, bev=cfg, cache_bytes=cache, **extra)
+        )
     loaders = [m.make_loader(s, workers) for m, s in zip(modules, streams, strict=True)]
     for loader in loaders:
         for _ in loader:

@@ -86,6 +86,32 @@ class BevCache:
     def __len__(self) -> int:
         return len(self._slot)
 
+    def __contains__(self, key: object) -> bool:
+        return key in self._slot
+
+    def store(self, keys: list[int], image: NDArray[np.float32]) -> NDArray[np.bool_]:
+        """Keep the (B, C, P, P) rasters of ``keys`` (B,) while the budget allows; which keys are now stored."""
+        self._store(keys, image)
+        return np.array([k in self._slot for k in keys], dtype=bool)
+
+    def lookup(self, keys: NDArray[np.int64], pending: dict[int, NDArray[np.float32]]) -> NDArray[np.float32]:
+        """The (B, C, P, P) rasters of ``keys``: decoded from the cache, or popped from ``pending``.
+
+        Raises:
+            KeyError: a key is in neither.
+        """
+        key_list = [int(k) for k in keys]
+        slots = np.array([self._slot.get(k, -1) for k in key_list], dtype=np.int64)
+        self.hits += int((slots >= 0).sum())
+        if (slots >= 0).all():
+            return self._decode(slots)
+        out = np.empty((len(key_list), *self.shape), dtype=np.float32)
+        hit = np.flatnonzero(slots >= 0)
+        out[hit] = self._decode(slots[hit])
+        for i in np.flatnonzero(slots < 0).tolist():
+            out[i] = pending.pop(key_list[i])
+        return out
+
     def rasters(self, table: pa.Table, keys: NDArray[np.int64], render: Renderer) -> NDArray[np.float32]:
         """The (B, C, P, P) float32 raster of every row of ``table`` (row i has key ``keys[i]``).
 

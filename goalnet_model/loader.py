@@ -216,6 +216,8 @@ class ShardStream(IterableDataset[Batch]):
         self._cached_bytes = 0
         self.bev_cache_bytes = bev_cache_bytes
         self._bev_cache: BevCache | None = None  # made on first use, in the process (worker) that uses it
+        self._bev_done: set[tuple[int, int]] = set()  # record batches whose selected rows are all in the cache
+        self._bev_pending: dict[int, NDArray[np.float32]] = {}  # drawn rasters past the budget, until yielded
         # row keys: (record batch number over the whole dataset) << 32 | row in that record batch
         self._unit_base = np.cumsum([0, *(s.record_batches for s in self.dataset.shards)], dtype=np.int64)
         self._worker_iterations = 0
@@ -260,13 +262,21 @@ class ShardStream(IterableDataset[Batch]):
         yield from self._iter_tables(columns, keyed=False)
 
     def _iter_tables(self, columns: Sequence[str] | None, keyed: bool) -> Iterator[pa.Table]:
-        """:meth:`iter_tables`; ``keyed`` adds the int64 column :data:`ROW_KEY` (the row's key, see ``_unit_base``)."""
+        """:meth:`iter_tables`; ``keyed`` (the BEV cache's path) also draws each record batch's BEV rasters.
+
+        Keyed, the tables carry the int64 column :data:`ROW_KEY` (``_unit_base``) and only ``columns`` (the
+        batch's own, no map context): a record batch read with the map columns has the rasters of its selected
+        rows drawn at once (those the BEV cache lacks) and stored in the cache, or, past its budget, held in
+        ``_bev_pending`` until the row is yielded; once every selected row of a record batch is in the cache it
+        is read (and kept in the row cache) without the map columns.
+        """
         wanted = None if columns is None else tuple(columns)
+        wide = batch_columns(self.bev) if keyed else wanted
         slot, readers = reader_slot(self.ranks)
         epoch = self._current_epoch()
         rng = np.random.default_rng([self.seed, epoch, slot])
         units = self.units(slot, readers, epoch)
-        readers_open: dict[int, pa.ipc.RecordBatchFileReader] = {}
+        readers_open: dict[tuple[int, tuple[str, ...] | None], pa.ipc.RecordBatchFileReader] = {}
         carry: pa.Table | None = None
         for start in range(0, len(units), self.shuffle_buffer):
             parts: list[pa.RecordBatch] = []
@@ -277,9 +287,10 @@ class ShardStream(IterableDataset[Batch]):
                     parts.append(cached)
                     kept.append(None)
                     continue
-                if shard not in readers_open:
-                    readers_open[shard] = self._open(shard, wanted)
-                rb = self.dataset.get_batch(readers_open[shard], shard, b)
+                read = wanted if not keyed or (shard, b) in self._bev_done else wide
+                if (shard, read) not in readers_open:
+                    readers_open[(shard, read)] = self._open(shard, read)
+                rb = self.dataset.get_batch(readers_open[(shard, read)], shard, b)
                 if keyed:
                     key0 = int(self._unit_base[shard] + b) << 32
                     rb = rb.append_column(ROW_KEY, pa.array(key0 + np.arange(rb.num_rows, dtype=np.int64)))
@@ -287,13 +298,15 @@ class ShardStream(IterableDataset[Batch]):
                 scene_keep = self.scene_filter.mask(rb)
                 if scene_keep is not None:
                     keep = pc.and_(keep, scene_keep)
-                if self.shuffle and not self.cache_bytes:
+                if self.shuffle and not self.cache_bytes and not keyed:
                     # the shuffle's take below copies the selected rows anyway: no filtered copy first
                     kept.append(np.flatnonzero(np.asarray(keep.to_numpy(zero_copy_only=False), dtype=bool)))
                     parts.append(rb)
                     continue
                 rb = rb.filter(keep)
-                if self._cached_bytes + rb.nbytes <= self.cache_bytes:
+                if keyed and read is not wanted:
+                    rb = self._draw_bev(shard, b, rb, wanted)
+                if (not keyed or (shard, b) in self._bev_done) and self._cached_bytes + rb.nbytes <= self.cache_bytes:
                     self._cache[(shard, b, wanted, keyed)] = rb
                     self._cached_bytes += rb.nbytes
                 parts.append(rb)
@@ -322,6 +335,28 @@ class ShardStream(IterableDataset[Batch]):
         if carry is not None and carry.num_rows and not self.drop_last:
             yield carry
 
+    def _draw_bev(self, shard: int, b: int, rb: pa.RecordBatch, narrow: tuple[str, ...] | None) -> pa.RecordBatch:
+        """Draw the rasters of ``rb``'s selected rows that the BEV cache lacks and keep them.
+
+        Returns ``rb`` without the columns only the raster reads (in the order a narrow read gives them).
+        """
+        assert self.bev is not None and self._bev_cache is not None
+        cache = self._bev_cache
+        keys = np.asarray(rb.column(ROW_KEY).to_numpy(), dtype=np.int64)
+        todo = np.flatnonzero([int(k) not in cache and int(k) not in self._bev_pending for k in keys.tolist()])
+        if len(todo):
+            cache.misses += len(todo)
+            image = render_bev(self.bev, pa.Table.from_batches([rb]).take(pa.array(todo)))
+            stored = cache.store(keys[todo].tolist(), image)
+            for i in np.flatnonzero(~stored).tolist():
+                self._bev_pending[int(keys[todo[i]])] = image[i]
+        if all(int(k) in cache for k in keys.tolist()):
+            self._bev_done.add((shard, b))
+        if narrow is None:
+            return rb
+        names = {*narrow, "scene_id", *SELECTION_COLUMNS, ROW_KEY}
+        return rb.select([n for n in rb.schema.names if n in names])
+
     def __iter__(self) -> Iterator[Batch]:
         columns = batch_columns(self.bev)  # the columns the batch reads, no others
         if self.bev is None or not self.bev_cache_bytes:
@@ -330,10 +365,11 @@ class ShardStream(IterableDataset[Batch]):
             return
         if self._bev_cache is None:
             self._bev_cache = BevCache(self.bev, self.bev_cache_bytes)
-        for table in self._iter_tables(columns, keyed=True):
+        self._bev_pending.clear()
+        for table in self._iter_tables(batch_columns(None), keyed=True):
             keys = np.asarray(table.column(ROW_KEY).to_numpy(), dtype=np.int64)
             table = table.drop_columns([ROW_KEY]).combine_chunks()
-            image = self._bev_cache.rasters(table, keys, render_bev)
+            image = self._bev_cache.lookup(keys, self._bev_pending)
             yield batch_from_arrow(table, self.bev, bev_image=image)
 
 

@@ -102,23 +102,58 @@ def test_the_budget_bounds_what_is_stored(toy_shards: Path) -> None:
         cache.rasters(table, keys[:3], render_bev)
 
 
-@pytest.mark.parametrize("map_context", [True, False])
-def test_stream_batches_are_identical_with_and_without_the_bev_cache(toy_shards: Path, map_context: bool) -> None:
-    cfg = BevConfig(map_context=map_context)
-    plain = ShardStream(str(toy_shards), 48, Selection.TRAIN, shuffle=True, bev=cfg)
-    cached = ShardStream(str(toy_shards), 48, Selection.TRAIN, shuffle=True, bev=cfg, cache_bytes=1 << 28,
-                         bev_cache_bytes=1 << 28)  # fmt: skip
-    for epoch in range(3):
+def _assert_same_batches(plain: ShardStream, cached: ShardStream, epochs: int, workers: int = 0) -> int:
+    from goalnet_model.loader import make_loader
+
+    loaders = [make_loader(plain, workers), make_loader(cached, workers)]
+    rows = 0
+    for epoch in range(epochs):
         plain.set_epoch(epoch)
         cached.set_epoch(epoch)
         rows = 0
-        for a, b in zip(plain, cached, strict=True):
+        for a, b in zip(*loaders, strict=True):
             assert a.bev is not None and b.bev is not None
             assert np.array_equal(_bits(a.bev), _bits(b.bev))
             assert a.actor_id == b.actor_id and torch.equal(a.goal_rasters, b.goal_rasters)
+            assert torch.equal(a.future_ac, b.future_ac) and torch.equal(a.state, b.state)
             rows += len(a)
         assert rows > 100
-    assert cached._bev_cache is not None and cached._bev_cache.hits == 2 * rows
+    return rows
+
+
+@pytest.mark.parametrize("map_context", [True, False])
+@pytest.mark.parametrize("row_cache", [0, 1 << 28])
+def test_stream_batches_are_identical_with_and_without_the_bev_cache(
+    toy_shards: Path, map_context: bool, row_cache: int
+) -> None:
+    cfg = BevConfig(map_context=map_context)
+    plain = ShardStream(str(toy_shards), 48, Selection.TRAIN, shuffle=True, bev=cfg)
+    cached = ShardStream(str(toy_shards), 48, Selection.TRAIN, shuffle=True, bev=cfg, cache_bytes=row_cache,
+                         bev_cache_bytes=1 << 28)  # fmt: skip
+    rows = _assert_same_batches(plain, cached, 3)
+    assert cached._bev_cache is not None and cached._bev_cache.hits == 3 * rows and cached._bev_cache.misses == rows
+    assert len(cached._bev_done) == sum(s.record_batches for s in cached.dataset.shards), "narrow reads from epoch 2"
+    if row_cache:  # the row cache keeps the record batches without the map columns
+        assert all(key[3] and "map_lane_xy" not in rb.schema.names for key, rb in cached._cache.items())
+
+
+def test_a_bev_cache_too_small_for_the_epoch_still_gives_the_same_batches(toy_shards: Path) -> None:
+    cfg = BevConfig()
+    plain = ShardStream(str(toy_shards), 40, Selection.TRAIN, shuffle=True, bev=cfg, drop_last=True)
+    cached = ShardStream(str(toy_shards), 40, Selection.TRAIN, shuffle=True, bev=cfg, drop_last=True,
+                         cache_bytes=1 << 28, bev_cache_bytes=300_000)  # fmt: skip
+    _assert_same_batches(plain, cached, 3)
+    cache = cached._bev_cache
+    assert cache is not None and 0 < len(cache) and cache.stored_bytes <= 300_000
+    assert cache.misses > len(cache) + 100, "rows past the budget are drawn every epoch"
+    assert len(cached._bev_pending) < 40, "only the dropped last rows stay pending"
+
+
+def test_workers_keep_their_own_bev_cache(toy_shards: Path) -> None:
+    cfg = BevConfig()
+    plain = ShardStream(str(toy_shards), 64, Selection.TRAIN, shuffle=True, bev=cfg)
+    cached = ShardStream(str(toy_shards), 64, Selection.TRAIN, shuffle=True, bev=cfg, bev_cache_bytes=1 << 28)
+    _assert_same_batches(plain, cached, 2, workers=2)
 
 
 def test_training_is_bit_identical_with_and_without_the_bev_cache(
