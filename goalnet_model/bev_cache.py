@@ -8,8 +8,8 @@ every epoch still draws its own perturbation from the cached raster.
 Storage is sparse and lossless: per row, the flat positions of the pixels whose bits are those of 1.0 (most of a
 raster's drawn pixels: every binary channel), and the positions and float32 values of the other non-zero pixels
 (lane directions, speeds, history fades; -0.0 and NaN included, by their bits). Decoding fills a zeroed raster, so
-a cached raster is bit-identical to a fresh render whatever it holds. A real nuScenes-mini row takes about 10 kB
-(2,300 ones, 900 other values, 48 px, 19 channels) instead of 175 kB. The cache stops admitting rows once its byte
+a cached raster is bit-identical to a fresh render whatever it holds. A real nuScenes-mini row takes 6-10 kB
+(4,612 training rows: 29 MB; 48 px, 19 channels) instead of 175 kB. The cache stops admitting rows once its byte
 budget is used up (rows already in it stay; the rest are rendered every epoch).
 """
 

@@ -226,7 +226,7 @@ class TrainConfig:
         cache_mb: decoded training rows kept in memory per reader across epochs (0: read every epoch).
         bev_cache_mb: BEV baselines only: rendered BEV rasters of training rows kept in memory per reader across
             epochs (:class:`goalnet_model.bev_cache.BevCache`, sparse and lossless: training is bit-identical with
-            and without it; about 10 kB a real nuScenes-mini row at the default 48 px, so 1024 MiB hold about
+            and without it; under 10 kB a real nuScenes-mini row at the default 48 px, so 1024 MiB hold about
             100k rows). 0: redraw every row every epoch.
         observation_noise_m: training-time augmentation (not in the paper): per-axis standard deviation, metres,
             of Gaussian noise added to every past history point of a training row, with the row's velocity,

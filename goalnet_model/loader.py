@@ -166,7 +166,7 @@ class ShardStream(IterableDataset[Batch]):
             later epochs skip reading and decompressing (0: off). Workers keep their cache across epochs only
             with persistent workers (:func:`make_loader` makes them persistent).
         bev_cache_bytes: with ``bev``, keep up to this many bytes of rendered BEV rasters per reader
-            (:class:`~goalnet_model.bev_cache.BevCache`: sparse and lossless, about 10 kB a real nuScenes-mini
+            (:class:`~goalnet_model.bev_cache.BevCache`: sparse and lossless, under 10 kB a real nuScenes-mini
             row at the default 48 px), keyed by row, so later epochs decode a row's raster instead of drawing it;
             batches are bit-identical with and without it (0: off). Kept across epochs like ``cache_bytes``.
         verify: check the dataset against its manifest now (see the module docstring); False is the opt-out.
