@@ -47,10 +47,10 @@ class _Arena:
 
     def gather(self, start: NDArray[np.int64], count: NDArray[np.int64]) -> NDArray[Any]:
         """The spans ``[start, start + count)`` one after the other."""
-        total = int(count.sum())
-        index = np.arange(total, dtype=np.int64)
-        index += np.repeat(start - (np.cumsum(count) - count), count)
-        out: NDArray[Any] = self.data[index]
+        data = self.data
+        out: NDArray[Any] = np.concatenate(
+            [data[a : a + n] for a, n in zip(start.tolist(), count.tolist(), strict=True)] or [data[:0]]
+        )  # slices: cheaper than an index array for a batch's few long spans
         return out
 
 
