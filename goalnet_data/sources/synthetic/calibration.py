@@ -94,7 +94,7 @@ ORGANIC_LOCAL_SPEED_MPS = 15.0
 """Free-flow speed on the organic city's one-lane roads."""
 CURVE_DECEL_MPS2 = 2.8
 """Deceleration drivers plan with when they slow down for a curve ahead (how early they brake)."""
-CAR_SPEED_FACTOR = (0.85, 1.12)
+CAR_SPEED_FACTOR = (0.92, 1.08)
 """Car drivers' speed preference, a factor on the allowed speed (uniform range)."""
 CAR_ACCEL_MPS2 = (1.8, 2.8)
 """IDM maximum acceleration a of cars (the other vehicle classes keep theirs, in ``agents.VEHICLE_CLASSES``)."""
@@ -103,8 +103,9 @@ SPAWN_GAP_M = 25.0
 """Smallest gap between two vehicles placed on a lane."""
 SPAWN_MEAN_EXTRA_M = 110.0
 """Mean of the exponential extra gap (divided by the scene's traffic density)."""
-START_SPEED_SHARE = (0.7, 1.0)
-"""Initial speed as a share of the route's allowed speed at the start (uniform range)."""
+START_SPEED_SHARE = (0.85, 1.0)
+"""Initial speed as a share of the driver's desired speed at the start (uniform range; before: of the allowed speed
+capped at 10 m/s, so most vehicles were still accelerating at the first keyframes)."""
 
 GREEN_TWO_PHASE_S = (9.0, 15.0)
 """Green time per phase at two-phase signals."""
@@ -149,7 +150,7 @@ ARTERIAL_LOCAL_SIGNAL_SHARE = 0.15
 """Share of grid arterial x local junctions with signals (the others: the local street stops)."""
 ALL_STOP_SHARE = 0.1
 """Share of grid local-street junctions with all-way stops (then minor-road stops, then yield)."""
-MINOR_STOP_SHARE = 0.45
+MINOR_STOP_SHARE = 0.15
 
 STRAIGHT_WEIGHT = 1.6
 """Route-choice weight of going straight on at a junction (left 1.0, right 1.2, ring 1.0)."""
@@ -168,5 +169,11 @@ DEADLOCK_S = 1.5
 """Vehicles refused for longer than this by conflicts alone are let through (patience at yields)."""
 COMMIT_DECEL_MPS2 = 4.0
 """A vehicle that cannot stop before a junction item at this deceleration keeps its reservation (right of way)."""
+GAP_ACCEPT_S = 5.0
+"""Gap acceptance: a vehicle does not take a junction item while a higher-priority vehicle (``traffic.priority_ranks``)
+is due at a conflicting item within this time (its distance over its speed), as drivers at stop signs, yields and
+left turns wait for a gap instead of cutting in front of main-road traffic, which then had to brake."""
+GAP_MIN_SPEED_MPS = 2.0
+"""... counting only vehicles faster than this (a queue standing at a red light is not arriving)."""
 CLEAR_MARGIN_M = 1.0
 """A vehicle stops blocking a conflicting item once its rear is this far past their shared zone."""

@@ -117,7 +117,8 @@ class JunctionBuilder:
             self._roundabout(ji, center, aps)
             return
         phases = self._phases(aps) if control == Control.SIGNAL else {}
-        if control == Control.MINOR_STOP and not any(ap.arterial for ap in aps):
+        priority_yield = control == Control.YIELD and kind not in (JunctionKind.MERGE, JunctionKind.ROUNDABOUT)
+        if (control == Control.MINOR_STOP or priority_yield) and not any(ap.arterial for ap in aps):
             # no main road: the axis of the first approach has priority
             for ap in aps:
                 ap.arterial = abs(math.sin(ap.angle - aps[0].angle)) < 0.5
@@ -138,6 +139,8 @@ class JunctionBuilder:
                 continue
             made = self._movements(ji, ap, [b for b in aps if b is not ap])
             stype = self._stop_type(control, ap)
+            if priority_yield and ap.arterial:
+                stype = None  # a yield junction has a priority road: only the minor road yields
             light = -1
             if control == Control.SIGNAL:
                 x, y, yaw = self.lane_end(ap.incoming[0])

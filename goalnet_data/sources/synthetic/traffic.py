@@ -80,15 +80,15 @@ class TrafficResult:
 def priority_ranks(sm: SimMap) -> NDArray[np.int8]:
     """(K,) right of way of each lane as a junction item: a reservation of a lower rank gives way to a higher one.
 
-    0: entered from a stop sign or yield line; 1: a left turn under a signal (it yields to oncoming traffic
-    of its phase); 2: everything else (uncontrolled main-road movements, ring lanes, straight or right under a
-    signal). Equal ranks are served in reservation order.
+    0: entered from a stop sign or yield line; 1: a left turn under a signal or from an uncontrolled road (it
+    yields to oncoming traffic); 2: everything else (uncontrolled main-road straight and right movements, ring
+    lanes, straight or right under a signal). Equal ranks are served in reservation order.
     """
     out = np.full(len(sm.length_m), 2, dtype=np.int8)
     for k, lane in enumerate(sm.network.lanes):
         if sm.control[k] in (StopLineType.STOP_SIGN, StopLineType.YIELD):
             out[k] = 0
-        elif sm.light[k] >= 0 and lane.turn == Turn.LEFT:
+        elif lane.turn == Turn.LEFT:
             out[k] = 1
     return out
 
@@ -209,6 +209,14 @@ def simulate(
         lead_v = np.where(np.isfinite(lead_gap), v[lead], 0.0)
         # ---- gates (junction reservations)
         gate_gap = np.full(n_agents, np.inf)
+        # vehicles approaching their next junction item without a reservation yet: lower-priority drivers only
+        # go into a gap (gap acceptance), not in front of a higher-priority vehicle arriving soon
+        arriving: dict[int, list[int]] = {}
+        for i in range(n_agents):
+            if active[i] and ptr[i] < len(items[i]) and v[i] > C.GAP_MIN_SPEED_MPS:
+                e_next, lane_next, _ = items[i][ptr[i]]
+                if lane_next not in held[i] and e_next - (s[i] + half[i]) < v[i] * C.GAP_ACCEPT_S:
+                    arriving.setdefault(lane_next, []).append(i)
         order = np.argsort(
             [items[i][ptr[i]][0] - s[i] if ptr[i] < len(items[i]) else np.inf for i in range(n_agents)],
             kind="stable",
@@ -281,6 +289,10 @@ def simulate(
                     closed = True
                     if v[i] < 0.5:
                         wait_timer[i] += dt_s
+                if not closed and any(
+                    j != i for c in sm.conflicts[lane] if rank[c] > rank[lane] for j in arriving.get(c, ())
+                ):
+                    closed = True
             if closed:
                 gate_gap[i] = d - 0.5
             else:

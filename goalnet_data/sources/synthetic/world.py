@@ -316,7 +316,10 @@ class _SceneMaker:
             keeps_right=veh.category == "vehicle.bicycle",
         )
         t_abs0 = index * 41.3 + cfg.seed * 7.1
-        start_v = np.array([min(float(r.speed_mps[0]), 10.0) for r in routes]) * rng.uniform(*C.START_SPEED_SHARE, n)
+        start_v = np.array([float(r.speed_mps[0]) for r in routes]) * np.minimum(
+            rng.uniform(*C.START_SPEED_SHARE, n) * veh.speed_factor, veh.max_speed_mps / C.ARTERIAL_SPEED_MPS
+        )
+        start_v = np.minimum(start_v, veh.max_speed_mps)
         focus = ego_route.xy[min(int(100.0 / ROUTE_STEP_M), len(ego_route.xy) - 1)]
         crossers = crossing_pedestrians(
             rng, net, focus, 90.0, int(rng.integers(cfg.crossers[0], cfg.crossers[1] + 1)), duration,
