@@ -92,7 +92,7 @@ LOCAL_SPEED_MPS = 13.5
 """Free-flow speed on local streets (49 km/h)."""
 ORGANIC_LOCAL_SPEED_MPS = 15.0
 """Free-flow speed on the organic city's one-lane roads."""
-CURVE_DECEL_MPS2 = 2.8
+CURVE_DECEL_MPS2 = 2.0
 """Deceleration drivers plan with when they slow down for a curve ahead (how early they brake)."""
 CAR_SPEED_FACTOR = (0.92, 1.08)
 """Car drivers' speed preference, a factor on the allowed speed (uniform range)."""
@@ -103,6 +103,9 @@ SPAWN_GAP_M = 25.0
 """Smallest gap between two vehicles placed on a lane."""
 SPAWN_MEAN_EXTRA_M = 110.0
 """Mean of the exponential extra gap (divided by the scene's traffic density)."""
+ORGANIC_SPAWN_MEAN_EXTRA_M = 180.0
+"""The same in the organic city: its one-lane roads meet three-phase signals (red two thirds of the time), so the
+grid's demand queued there (most moving vehicles ended 6 s later behind a red-light queue)."""
 START_SPEED_SHARE = (0.85, 1.0)
 """Initial speed as a share of the driver's desired speed at the start (uniform range; before: of the allowed speed
 capped at 10 m/s, so most vehicles were still accelerating at the first keyframes)."""
@@ -169,10 +172,13 @@ DEADLOCK_S = 1.5
 """Vehicles refused for longer than this by conflicts alone are let through (patience at yields)."""
 COMMIT_DECEL_MPS2 = 4.0
 """A vehicle that cannot stop before a junction item at this deceleration keeps its reservation (right of way)."""
-GAP_ACCEPT_S = 5.0
-"""Gap acceptance: a vehicle does not take a junction item while a higher-priority vehicle (``traffic.priority_ranks``)
-is due at a conflicting item within this time (its distance over its speed), as drivers at stop signs, yields and
-left turns wait for a gap instead of cutting in front of main-road traffic, which then had to brake."""
+GAP_MARGIN_S = 2.0
+"""Gap acceptance: a vehicle takes a junction item only if it can clear each conflict zone (from its speed, at its
+IDM acceleration) this long before any higher-priority vehicle (``traffic.priority_ranks``) due at the conflicting
+item gets there, as drivers at stop signs, yields and left turns wait for a gap instead of cutting in front of
+main-road traffic, which then had to brake."""
+GAP_HORIZON_S = 12.0
+"""... looking at the higher-priority vehicles due at their next item within this time (distance over speed)."""
 GAP_MIN_SPEED_MPS = 2.0
 """... counting only vehicles faster than this (a queue standing at a red light is not arriving)."""
 CLEAR_MARGIN_M = 1.0

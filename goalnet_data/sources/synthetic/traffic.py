@@ -32,7 +32,7 @@ from goalnet_data.sources.synthetic.simmap import SimMap
 
 Array = NDArray[np.float64]
 
-LOOKAHEAD_POINTS = 110
+LOOKAHEAD_POINTS = 170
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,6 +190,23 @@ def simulate(
         """Vehicle j is on ``item`` or too close to stop before it."""
         to_go = float(entry[j, item]) - (s[j] + half[j])
         return bool(to_go < v[j] * v[j] / (2 * C.COMMIT_DECEL_MPS2) + 1.0)
+    def gap_free(i: int, lane: int, d: float, arriving: dict[int, list[int]]) -> bool:
+        """Gap acceptance: vehicle i (``d`` before ``lane``) can clear each conflict zone in time.
+
+        Each higher-priority vehicle arriving on a conflicting item must reach it at least
+        :data:`calibration.GAP_MARGIN_S` after vehicle i has cleared the zone (from its speed, at its IDM acceleration).
+        """
+        a_i = float(drivers.accel_mps2[i])
+        for c in sm.conflicts[lane]:
+            if rank[c] <= rank[lane] or c not in arriving:
+                continue
+            dist = max(d, 0.0) + sm.conflict_exit_m[lane, c] + 2 * half[i] + C.CLEAR_MARGIN_M
+            t_clear = (-v[i] + np.sqrt(v[i] * v[i] + 2 * a_i * dist)) / a_i
+            for j in arriving[c]:
+                if j != i and (float(entry[j, c]) - (s[j] + half[j])) / v[j] < t_clear + C.GAP_MARGIN_S:
+                    return False
+        return True
+
     for step in range(1, n_steps + 1):
         t_abs = t0_abs_s + times[step - 1]
         idx = np.clip((s / ROUTE_STEP_M).astype(np.int64), 0, n_pts - 1)
@@ -215,7 +232,7 @@ def simulate(
         for i in range(n_agents):
             if active[i] and ptr[i] < len(items[i]) and v[i] > C.GAP_MIN_SPEED_MPS:
                 e_next, lane_next, _ = items[i][ptr[i]]
-                if lane_next not in held[i] and e_next - (s[i] + half[i]) < v[i] * C.GAP_ACCEPT_S:
+                if lane_next not in held[i] and e_next - (s[i] + half[i]) < v[i] * C.GAP_HORIZON_S:
                     arriving.setdefault(lane_next, []).append(i)
         order = np.argsort(
             [items[i][ptr[i]][0] - s[i] if ptr[i] < len(items[i]) else np.inf for i in range(n_agents)],
@@ -289,9 +306,7 @@ def simulate(
                     closed = True
                     if v[i] < 0.5:
                         wait_timer[i] += dt_s
-                if not closed and any(
-                    j != i for c in sm.conflicts[lane] if rank[c] > rank[lane] for j in arriving.get(c, ())
-                ):
+                if not closed and not gap_free(i, lane, d, arriving):
                     closed = True
             if closed:
                 gate_gap[i] = d - 0.5

@@ -282,6 +282,7 @@ class _SceneMaker:
         )
         near = d2 < cfg.spawn_radius_m**2
         density = cfg.traffic_density * float(rng.uniform(0.6, 1.4))
+        mean_extra = C.ORGANIC_SPAWN_MEAN_EXTRA_M if cfg.style == CityStyle.ORGANIC else C.SPAWN_MEAN_EXTRA_M
         starts: list[tuple[int, float]] = []
         ego_lane, ego_s = int(ego_route.lane[0]), float(ego_route.s_in_lane[0])
         for lane in self.road_lanes:
@@ -293,7 +294,7 @@ class _SceneMaker:
             while s < hi:
                 if not (lane == ego_lane and abs(s - ego_s) < 14.0):
                     starts.append((int(lane), s))
-                s += C.SPAWN_GAP_M + float(rng.exponential(C.SPAWN_MEAN_EXTRA_M / density))
+                s += C.SPAWN_GAP_M + float(rng.exponential(mean_extra / density))
         n = 1 + len(starts)
         veh = sample_vehicles(rng, n, ego=True, ego_size_m=EGO_SIZE_M)
         routes = [ego_route]
