@@ -7,7 +7,7 @@ import pytest
 
 from goalnet_data.map.controls import LightState, StopLineType
 from goalnet_data.sources.synthetic.cities import build_city
-from goalnet_data.sources.synthetic.network import CityStyle, Turn
+from goalnet_data.sources.synthetic.network import CityStyle, Control, JunctionKind, Turn
 from goalnet_data.sources.synthetic.simmap import SimMap, build_sim_map
 from goalnet_data.sources.synthetic.traffic import priority_ranks
 
@@ -60,7 +60,7 @@ def test_priority_ranks(grid: SimMap) -> None:
     for k, lane in enumerate(grid.network.lanes):
         if grid.control[k] in (StopLineType.STOP_SIGN, StopLineType.YIELD):
             assert rank[k] == 0
-        elif grid.light[k] >= 0 and lane.turn == Turn.LEFT:
+        elif lane.turn == Turn.LEFT:  # under a signal or from an uncontrolled road: yields to oncoming traffic
             assert rank[k] == 1
         else:
             assert rank[k] == 2
@@ -79,3 +79,22 @@ def test_conflict_zones_lie_on_the_items(grid: SimMap) -> None:
             pa, pb = grid.centerlines[a][beyond], grid.centerlines[b]
             d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
             assert d.min() >= 2.2 - 1e-6
+
+
+@pytest.mark.parametrize("style", [CityStyle.GRID, CityStyle.ORGANIC])
+def test_yield_junctions_have_a_priority_road(style: CityStyle) -> None:
+    """At a yield-controlled intersection only the minor road yields: the priority road's movements have no control.
+
+    (Before, every approach of a yield junction yielded, first come first served, and vehicles on every road braked
+    for each other's reservations.) Merges and roundabouts keep their yield lines on every entry.
+    """
+    net = build_city(style, 0)
+    sm = build_sim_map(net)
+    seen = 0
+    for ji, j in enumerate(net.junctions):
+        if j.control != Control.YIELD or j.kind in (JunctionKind.MERGE, JunctionKind.ROUNDABOUT):
+            continue
+        controls = {sm.control[k] for k, lane in enumerate(net.lanes) if sm.is_item[k] and lane.junction == ji}
+        assert controls == {None, StopLineType.YIELD}, (ji, controls)
+        seen += 1
+    assert seen >= 3

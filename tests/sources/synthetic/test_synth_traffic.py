@@ -7,7 +7,7 @@ from goalnet_data.sources.synthetic.cities import build_city
 from goalnet_data.sources.synthetic.network import CityStyle
 from goalnet_data.sources.synthetic.routes import build_route, crossing_gates
 from goalnet_data.sources.synthetic.simmap import SimMap, build_sim_map
-from goalnet_data.sources.synthetic.traffic import Drivers, TrafficResult, simulate
+from goalnet_data.sources.synthetic.traffic import Drivers, TrafficResult, priority_ranks, simulate
 
 
 @pytest.fixture(scope="module", params=[CityStyle.GRID, CityStyle.ORGANIC])
@@ -117,3 +117,31 @@ def test_vehicles_wait_in_front_of_a_busy_ped_crossing() -> None:
         waited += 1
         crossed_free += int((free.s_m[i] + 2.3).max() > gs[0][1])
     assert waited >= 2 and crossed_free >= 1
+
+
+def test_lower_priority_vehicles_wait_for_a_gap(run) -> None:
+    """Stop / yield / left-turn vehicles rarely enter a junction item just in front of a fast priority vehicle.
+
+    Gap acceptance (``calibration.GAP_MARGIN_S``): when one enters, a vehicle of a higher right-of-way rank faster
+    than 5 m/s and less than 1.5 s from a conflicting item is rare (before, minor vehicles went whenever no
+    conflicting reservation was held: 1 of 53 entries in the grid fixture, 2 of 53 in the organic one; now 1 of 62
+    and 1 of 51, let through by the deadlock patience). A weak check: most of the braking it removed happened
+    farther out than 1.5 s, see ``scripts/sim_brake_check.py``.
+    """
+    sm, routes, drivers, res = run
+    rank = priority_ranks(sm)
+    fronts = res.s_m + drivers.length_m[:, None] / 2
+    entries = [dict(zip(r.lanes, r.entry_s, strict=True)) for r in routes]
+    checked = cut_in = 0
+    for i, lane, k in _crossings(sm, routes, drivers, res):
+        higher = [c for c in sm.conflicts[lane] if rank[c] > rank[lane]]
+        if not higher or k < 4:
+            continue
+        checked += 1
+        cut_in += any(
+            j != i and res.active[j, k] and c in ent and fronts[j, k] < ent[c] and res.v_mps[j, k] > 5.0
+            and (ent[c] - fronts[j, k]) / res.v_mps[j, k] < 1.5
+            for j, ent in enumerate(entries) for c in higher
+        )
+    assert checked > 20
+    assert cut_in <= 0.025 * checked, f"{cut_in} of {checked} minor entries cut in front of a priority vehicle"
