@@ -13,8 +13,10 @@ Rows: vehicle rows (not parked) with the previous keyframe and the full 6 s futu
 moving (speed >= 5 m/s, from the 0.5 s backward difference). Printed: the mean along-track offset of the 6 s
 position from the constant-velocity base (``x(6 s) - 6 v`` in the row's heading frame), split by whether an
 intersection lane lies 2-36 m ahead within 2.5 m of the heading line (the BEV check of ``results/realism/
-transfer.md``), the median along-track acceleration over the next 2 s, and the share of rows that slow below
-2 m/s within the 6 s. Diagnosis only.
+transfer.md``; simulator mode only, from the lane graph's intersection lanes), the median along-track
+acceleration over the next 2 s, the share of rows that slow below 2 m/s within the 6 s, the path-length offset
+(speed loss without the turn geometry) and the offset of the rows that do not turn (heading change <= 10 deg).
+Simulator mode runs 24 grid scenes in about 10 s. Diagnosis only.
 """
 
 from __future__ import annotations
@@ -80,10 +82,14 @@ def report(name: str, r: dict[str, Arr]) -> str:
     off, ah = r["offset"], r["ahead"].astype(bool)
     if len(off) == 0:
         return f"| {name} | 0 | | | | | |"
-    w = off[ah].mean() if ah.any() else float("nan")
-    wo = off[~ah].mean() if (~ah).any() else float("nan")
+    if "ahead_known" in r:  # shards: no BEV raster here
+        split = "n/a | n/a"
+    else:
+        w = off[ah].mean() if ah.any() else float("nan")
+        wo = off[~ah].mean() if (~ah).any() else float("nan")
+        split = f"{100 * ah.mean():.0f} % | {w:+.1f} / {wo:+.1f}"
     return (
-        f"| {name} | {len(off)} | {off.mean():+.1f} | {100 * ah.mean():.0f} % | {w:+.1f} / {wo:+.1f} | "
+        f"| {name} | {len(off)} | {off.mean():+.1f} | {split} | "
         f"{np.median(r['acc2']):+.2f} | {100 * r['slow'].astype(bool).mean():.0f} % |" + _extra(r)
     )
 
@@ -143,7 +149,9 @@ def from_shards(path: str) -> dict[str, Arr]:
         out["turn"].append(np.abs(np.arctan2(last[:, 1], last[:, 0])) > np.radians(10.0))
         out["ahead"].append(np.zeros(len(f), dtype=bool))
         out["v"].append(v[m])
-    return {k: np.concatenate(val) for k, val in out.items()}
+    res = {k: np.concatenate(val) for k, val in out.items()}
+    res["ahead_known"] = np.zeros(0)
+    return res
 
 
 def main() -> int:

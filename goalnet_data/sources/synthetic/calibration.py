@@ -20,11 +20,19 @@ inside every band:
 
 | statistic (eval rows) | grid (City 1) | organic (City 2) |
 |---|---:|---:|
-| speed median / p90 | 5.63 / 13.5 m/s | 6.90 / 13.8 m/s |
-| share below 0.5 m/s | 20.3 % | 16.7 % |
-| 6 s displacement median / p90 | 34.9 / 76.8 m | 33.4 / 76.5 m |
-| turning share | 29.6 % | 25.8 % |
-| goals per actor | 2.01 | 3.22 |
+| speed median / p90 | 5.79 / 14.3 m/s | 6.60 / 13.9 m/s |
+| share below 0.5 m/s | 20.8 % | 18.1 % |
+| 6 s displacement median / p90 | 38.3 / 80.7 m | 34.8 / 76.6 m |
+| turning share | 30.3 % | 25.5 % |
+| goals per actor | 1.96 | 3.33 |
+
+Braking over the 6 s future (``scripts/sim_brake_check.py --shards``: moving rows >= 5 m/s, mean along-track offset
+of the 6 s position from constant velocity; real nuScenes-mini -2.6 m, its straight rows -0.8 m, 20 % of its moving
+rows turn): grid -8.7 m (straight rows -2.9 m, 36 % turn), organic -17.0 m (straight -9.9 m, 45 % turn); before
+the gap-acceptance rules below (main at b1cc793) the grid was at -12.0 m (straight -7.4 m). Still far from real:
+the rest is mostly turning (synthetic moving vehicles turn within 6 s twice as often as real ones, and fast ones
+do: 20 % of grid rows >= 12 m/s against 3 % real) and, in the organic city, red-light queues at its
+three-phase signals.
 
 (main at 8cef9c2, before any calibration: grid 1.18 / 6.66 m/s, 42 %, 8.0 / 36.5 m, 21.9 %; main at 51d5771: the
 organic city turned 46 % and covered 27.9 / 61.9 m.) Other seeds scatter: organic seed 1 turns 38-40 % and covers
@@ -38,19 +46,23 @@ What each group of constants controls and why it has its value:
   the real p90 of 13.4 m/s needs arterials above the 50 km/h limit (drivers exceed it); curve speeds from
   :data:`LATERAL_ACCEL_MPS2`, braking for them planned at :data:`CURVE_DECEL_MPS2`;
 - demand: the gap between vehicles placed on a lane (:data:`SPAWN_GAP_M` + an exponential of mean
-  :data:`SPAWN_MEAN_EXTRA_M`), below saturation so that most vehicles drive at their desired speed; vehicles start
-  near it (:data:`START_SPEED_SHARE`); vehicles are placed within ``WorldConfig.spawn_radius_m`` (220 m) of the
+  :data:`SPAWN_MEAN_EXTRA_M`, organic :data:`ORGANIC_SPAWN_MEAN_EXTRA_M`), below saturation so that most vehicles
+  drive at their desired speed; vehicles start near it (:data:`START_SPEED_SHARE` of the driver's desired speed); vehicles are placed within ``WorldConfig.spawn_radius_m`` (220 m) of the
   ego's route so that traffic keeps flowing into the annotated area, and annotated within
   ``WorldConfig.annotation_radius_m`` (80-110 m) so that moving vehicles have their 6 s of future;
 - signal timing: green per phase (:data:`GREEN_TWO_PHASE_S`, :data:`GREEN_MULTI_PHASE_S`), a longer green for the
   main road's phase where it crosses minor roads (:data:`MAIN_GREEN_S`), yellow, all-red; signals on only
   :data:`ARTERIAL_LOCAL_SIGNAL_SHARE` of the arterial x local junctions;
 - IDM: time headway, comfortable deceleration, jam distance, car acceleration ranges;
-- junctions: right of way (stop / yield < signalised left turn < main road, ``traffic.priority_ranks``), a vehicle
-  blocks a conflicting connector only until it has passed their shared zone (:data:`CLEAR_MARGIN_M`), patience
+- junctions: right of way (stop / yield < left turn < main road, ``traffic.priority_ranks``; a left turn from an
+  uncontrolled road yields to oncoming traffic too), gap acceptance (a lower-priority vehicle goes only if it clears
+  the conflict zone :data:`GAP_MARGIN_S` before a priority vehicle gets there), yield junctions with a priority
+  road (only the minor road yields; before every approach did, first come first served), a vehicle blocks a
+  conflicting connector only until it has passed their shared zone (:data:`CLEAR_MARGIN_M`), patience
   :data:`DEADLOCK_S`; reservations asked for within a braking-dependent distance (:data:`REQUEST_DECEL_X2_MPS2`);
 - stop signs: a full stop (below :data:`STOP_SIGN_SPEED_MPS` close to the line) for :data:`STOP_SIGN_DWELL_S`, then
-  go when the junction is free; :data:`ALL_STOP_SHARE` all-way stops among the grid's local junctions;
+  go when the junction is free; :data:`ALL_STOP_SHARE` all-way stops and :data:`MINOR_STOP_SHARE` minor-road stops
+  among the grid's local junctions (was 0.45: most local-street vehicles stopped at every junction);
 - red lights and stop signs are seen from :data:`CONTROL_SEEN_M` (drivers brake for them smoothly instead of
   meeting a closed gate a few metres before the line, which made hard braking and stop-and-go micro-stops);
 - geometry: block lengths (:data:`GRID_BLOCK_X_M`), organic lattice spacing and curviness: how often traffic meets
@@ -93,7 +105,8 @@ LOCAL_SPEED_MPS = 13.5
 ORGANIC_LOCAL_SPEED_MPS = 15.0
 """Free-flow speed on the organic city's one-lane roads."""
 CURVE_DECEL_MPS2 = 2.0
-"""Deceleration drivers plan with when they slow down for a curve ahead (how early they brake)."""
+"""Deceleration drivers plan with when they slow down for a curve ahead (how early they brake; was 2.8, late and
+hard braking before turns; ``traffic.LOOKAHEAD_POINTS`` covers the 85 m this needs from arterial speed)."""
 CAR_SPEED_FACTOR = (0.92, 1.08)
 """Car drivers' speed preference, a factor on the allowed speed (uniform range)."""
 CAR_ACCEL_MPS2 = (1.8, 2.8)
