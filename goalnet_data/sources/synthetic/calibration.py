@@ -168,7 +168,7 @@ ALL_STOP_SHARE = 0.1
 """Share of grid local-street junctions with all-way stops (then minor-road stops, then yield)."""
 MINOR_STOP_SHARE = 0.15
 
-STRAIGHT_WEIGHT = 1.6
+STRAIGHT_WEIGHT = 1.7
 """Route-choice weight of going straight on at a junction (left 1.0, right 1.2, ring 1.0)."""
 
 ORGANIC_STRAIGHT_WEIGHT = 1.6
