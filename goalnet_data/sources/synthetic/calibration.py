@@ -116,7 +116,7 @@ SPAWN_GAP_M = 25.0
 """Smallest gap between two vehicles placed on a lane."""
 SPAWN_MEAN_EXTRA_M = 110.0
 """Mean of the exponential extra gap (divided by the scene's traffic density)."""
-ORGANIC_SPAWN_MEAN_EXTRA_M = 180.0
+ORGANIC_SPAWN_MEAN_EXTRA_M = 140.0
 """The same in the organic city: its one-lane roads meet three-phase signals (red two thirds of the time), so the
 grid's demand queued there (most moving vehicles ended 6 s later behind a red-light queue)."""
 START_SPEED_SHARE = (0.85, 1.0)
