@@ -20,16 +20,17 @@ inside every band:
 
 | statistic (eval rows) | grid (City 1) | organic (City 2) |
 |---|---:|---:|
-| speed median / p90 | 5.79 / 14.3 m/s | 6.60 / 13.9 m/s |
-| share below 0.5 m/s | 20.8 % | 18.1 % |
-| 6 s displacement median / p90 | 38.3 / 80.7 m | 34.8 / 76.6 m |
-| turning share | 30.3 % | 25.5 % |
-| goals per actor | 1.96 | 3.33 |
+| speed median / p90 | 6.05 / 15.1 m/s | 6.52 / 13.5 m/s |
+| share below 0.5 m/s | 21.3 % | 18.5 % |
+| 6 s displacement median / p90 | 39.5 / 85.7 m | 35.3 / 76.3 m |
+| turning share | 29.2 % | 29.3 % |
+| goals per actor | 2.00 | 3.40 |
 
 Braking over the 6 s future (``scripts/sim_brake_check.py --shards``: moving rows >= 5 m/s, mean along-track offset
 of the 6 s position from constant velocity; real nuScenes-mini -2.6 m, its straight rows -0.8 m, 20 % of its moving
-rows turn): grid -8.7 m (straight rows -2.9 m, 36 % turn), organic -17.0 m (straight -9.9 m, 45 % turn); before
-the gap-acceptance rules below (main at b1cc793) the grid was at -12.0 m (straight -7.4 m). Still far from real:
+rows turn): grid -8.8 m (straight rows -3.3 m, 35 % turn), organic -15.4 m (straight -10.4 m, 45 % turn); before
+the gap-acceptance rules below (main at b1cc793) the grid was at -12.0 m (straight -7.4 m), and 28 % of its moving
+rows slowed below 2 m/s within the 6 s (now 19 %; real 7 %). Still far from real:
 the rest is mostly turning (synthetic moving vehicles turn within 6 s twice as often as real ones, and fast ones
 do: 20 % of grid rows >= 12 m/s against 3 % real) and, in the organic city, red-light queues at its
 three-phase signals.
@@ -78,8 +79,9 @@ What each group of constants controls and why it has its value:
   :data:`ORGANIC_STRAIGHT_WEIGHT`: the turning share).
 
 Still off (``results/realism/README.md``): stop durations (most synthetic stop runs are the first row of a track,
-whose speed is unknown; real tracks more often start in a long wait), lane changes (grid 3.0 %, organic 0.5 %
-against 6.4 %), longitudinal acceleration (synthetic eval rows brake more: median -0.16 / -0.43 m/s^2 against 0.0).
+whose speed is unknown; real tracks more often start in a long wait), lane changes (grid 1.6 %, organic 1.1 %
+against 6.4 %), longitudinal acceleration (synthetic eval rows brake more: median -0.05 / -0.38 m/s^2 against 0.0;
+before the gap-acceptance rules -0.16 / -0.43), braking over the 6 s future (above).
 """
 
 from __future__ import annotations
