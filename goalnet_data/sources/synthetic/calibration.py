@@ -48,8 +48,9 @@ What each group of constants controls and why it has its value:
   :data:`LATERAL_ACCEL_MPS2`, braking for them planned at :data:`CURVE_DECEL_MPS2`;
 - demand: the gap between vehicles placed on a lane (:data:`SPAWN_GAP_M` + an exponential of mean
   :data:`SPAWN_MEAN_EXTRA_M`, organic :data:`ORGANIC_SPAWN_MEAN_EXTRA_M`), below saturation so that most vehicles
-  drive at their desired speed; vehicles start near it (:data:`START_SPEED_SHARE` of the driver's desired speed); vehicles are placed within ``WorldConfig.spawn_radius_m`` (220 m) of the
-  ego's route so that traffic keeps flowing into the annotated area, and annotated within
+  drive at their desired speed; vehicles start near it (:data:`START_SPEED_SHARE` of the driver's desired speed);
+  vehicles are placed within ``WorldConfig.spawn_radius_m`` (220 m) of the ego's route so that traffic keeps
+  flowing into the annotated area, and annotated within
   ``WorldConfig.annotation_radius_m`` (80-110 m) so that moving vehicles have their 6 s of future;
 - signal timing: green per phase (:data:`GREEN_TWO_PHASE_S`, :data:`GREEN_MULTI_PHASE_S`), a longer green for the
   main road's phase where it crosses minor roads (:data:`MAIN_GREEN_S`), yellow, all-red; signals on only
