@@ -9,8 +9,10 @@ speed ``v``. At every step (``dt``):
   curve's speed with comfortable braking;
 - before entering a *junction item* (a connector or roundabout ring piece) a vehicle must reserve it. It
   asks once within a braking-dependent distance of the item: a red light (or a yellow it can stop for)
-  refuses, a stop sign refuses until the vehicle has stood at the line for a second, and any conflicting
-  item reserved by someone else refuses (yielding). A refused item is a stopped obstacle at its entry;
+  refuses, a stop sign refuses until the vehicle has stood at the line for a second, any conflicting
+  item reserved by someone else refuses (yielding), and a lower-priority vehicle (``priority_ranks``) is refused
+  while it could not clear the conflict zone :data:`calibration.GAP_MARGIN_S` before a higher-priority vehicle
+  approaching a conflicting item gets there (gap acceptance). A refused item is a stopped obstacle at its entry;
   a reservation is released once the vehicle has left the item. Vehicles refused for longer than
   :data:`calibration.DEADLOCK_S` by conflicts alone are let through;
 - IDM gives the acceleration from the free-road term and the closest obstacle (leader, refused item,
@@ -190,6 +192,7 @@ def simulate(
         """Vehicle j is on ``item`` or too close to stop before it."""
         to_go = float(entry[j, item]) - (s[j] + half[j])
         return bool(to_go < v[j] * v[j] / (2 * C.COMMIT_DECEL_MPS2) + 1.0)
+
     def gap_free(i: int, lane: int, d: float, arriving: dict[int, list[int]]) -> bool:
         """Gap acceptance: vehicle i (``d`` before ``lane``) can clear each conflict zone in time.
 

@@ -317,6 +317,7 @@ class _SceneMaker:
             keeps_right=veh.category == "vehicle.bicycle",
         )
         t_abs0 = index * 41.3 + cfg.seed * 7.1
+        # near the driver's desired speed at the start (the allowed speed times its factor), below its top speed
         start_v = np.array([float(r.speed_mps[0]) for r in routes]) * np.minimum(
             rng.uniform(*C.START_SPEED_SHARE, n) * veh.speed_factor, veh.max_speed_mps / C.ARTERIAL_SPEED_MPS
         )
