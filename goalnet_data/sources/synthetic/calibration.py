@@ -20,11 +20,20 @@ inside every band:
 
 | statistic (eval rows) | grid (City 1) | organic (City 2) |
 |---|---:|---:|
-| speed median / p90 | 5.63 / 13.5 m/s | 6.90 / 13.8 m/s |
-| share below 0.5 m/s | 20.3 % | 16.7 % |
-| 6 s displacement median / p90 | 34.9 / 76.8 m | 33.4 / 76.5 m |
-| turning share | 29.6 % | 25.8 % |
-| goals per actor | 2.01 | 3.22 |
+| speed median / p90 | 6.05 / 15.1 m/s | 6.52 / 13.5 m/s |
+| share below 0.5 m/s | 21.3 % | 18.5 % |
+| 6 s displacement median / p90 | 39.5 / 85.7 m | 35.3 / 76.3 m |
+| turning share | 29.2 % | 29.3 % |
+| goals per actor | 2.00 | 3.40 |
+
+Braking over the 6 s future (``scripts/sim_brake_check.py --shards``: moving rows >= 5 m/s, mean along-track offset
+of the 6 s position from constant velocity; real nuScenes-mini -2.6 m, its straight rows -0.8 m, 20 % of its moving
+rows turn): grid -8.8 m (straight rows -3.3 m, 35 % turn), organic -15.4 m (straight -10.4 m, 45 % turn); before
+the gap-acceptance rules below (main at b1cc793) the grid was at -12.0 m (straight -7.4 m), and 28 % of its moving
+rows slowed below 2 m/s within the 6 s (now 19 %; real 7 %). Still far from real:
+the rest is mostly turning (synthetic moving vehicles turn within 6 s twice as often as real ones, and fast ones
+do: 20 % of grid rows >= 12 m/s against 3 % real) and, in the organic city, red-light queues at its
+three-phase signals.
 
 (main at 8cef9c2, before any calibration: grid 1.18 / 6.66 m/s, 42 %, 8.0 / 36.5 m, 21.9 %; main at 51d5771: the
 organic city turned 46 % and covered 27.9 / 61.9 m.) Other seeds scatter: organic seed 1 turns 38-40 % and covers
@@ -38,19 +47,24 @@ What each group of constants controls and why it has its value:
   the real p90 of 13.4 m/s needs arterials above the 50 km/h limit (drivers exceed it); curve speeds from
   :data:`LATERAL_ACCEL_MPS2`, braking for them planned at :data:`CURVE_DECEL_MPS2`;
 - demand: the gap between vehicles placed on a lane (:data:`SPAWN_GAP_M` + an exponential of mean
-  :data:`SPAWN_MEAN_EXTRA_M`), below saturation so that most vehicles drive at their desired speed; vehicles start
-  near it (:data:`START_SPEED_SHARE`); vehicles are placed within ``WorldConfig.spawn_radius_m`` (220 m) of the
-  ego's route so that traffic keeps flowing into the annotated area, and annotated within
+  :data:`SPAWN_MEAN_EXTRA_M`, organic :data:`ORGANIC_SPAWN_MEAN_EXTRA_M`), below saturation so that most vehicles
+  drive at their desired speed; vehicles start near it (:data:`START_SPEED_SHARE` of the driver's desired speed);
+  vehicles are placed within ``WorldConfig.spawn_radius_m`` (220 m) of the ego's route so that traffic keeps
+  flowing into the annotated area, and annotated within
   ``WorldConfig.annotation_radius_m`` (80-110 m) so that moving vehicles have their 6 s of future;
 - signal timing: green per phase (:data:`GREEN_TWO_PHASE_S`, :data:`GREEN_MULTI_PHASE_S`), a longer green for the
   main road's phase where it crosses minor roads (:data:`MAIN_GREEN_S`), yellow, all-red; signals on only
   :data:`ARTERIAL_LOCAL_SIGNAL_SHARE` of the arterial x local junctions;
 - IDM: time headway, comfortable deceleration, jam distance, car acceleration ranges;
-- junctions: right of way (stop / yield < signalised left turn < main road, ``traffic.priority_ranks``), a vehicle
-  blocks a conflicting connector only until it has passed their shared zone (:data:`CLEAR_MARGIN_M`), patience
+- junctions: right of way (stop / yield < left turn < main road, ``traffic.priority_ranks``; a left turn from an
+  uncontrolled road yields to oncoming traffic too), gap acceptance (a lower-priority vehicle goes only if it clears
+  the conflict zone :data:`GAP_MARGIN_S` before a priority vehicle gets there), yield junctions with a priority
+  road (only the minor road yields; before every approach did, first come first served), a vehicle blocks a
+  conflicting connector only until it has passed their shared zone (:data:`CLEAR_MARGIN_M`), patience
   :data:`DEADLOCK_S`; reservations asked for within a braking-dependent distance (:data:`REQUEST_DECEL_X2_MPS2`);
 - stop signs: a full stop (below :data:`STOP_SIGN_SPEED_MPS` close to the line) for :data:`STOP_SIGN_DWELL_S`, then
-  go when the junction is free; :data:`ALL_STOP_SHARE` all-way stops among the grid's local junctions;
+  go when the junction is free; :data:`ALL_STOP_SHARE` all-way stops and :data:`MINOR_STOP_SHARE` minor-road stops
+  among the grid's local junctions (was 0.45: most local-street vehicles stopped at every junction);
 - red lights and stop signs are seen from :data:`CONTROL_SEEN_M` (drivers brake for them smoothly instead of
   meeting a closed gate a few metres before the line, which made hard braking and stop-and-go micro-stops);
 - geometry: block lengths (:data:`GRID_BLOCK_X_M`), organic lattice spacing and curviness: how often traffic meets
@@ -66,8 +80,9 @@ What each group of constants controls and why it has its value:
   :data:`ORGANIC_STRAIGHT_WEIGHT`: the turning share).
 
 Still off (``results/realism/README.md``): stop durations (most synthetic stop runs are the first row of a track,
-whose speed is unknown; real tracks more often start in a long wait), lane changes (grid 3.0 %, organic 0.5 %
-against 6.4 %), longitudinal acceleration (synthetic eval rows brake more: median -0.16 / -0.43 m/s^2 against 0.0).
+whose speed is unknown; real tracks more often start in a long wait), lane changes (grid 1.6 %, organic 1.1 %
+against 6.4 %), longitudinal acceleration (synthetic eval rows brake more: median -0.05 / -0.38 m/s^2 against 0.0;
+before the gap-acceptance rules -0.16 / -0.43), braking over the 6 s future (above).
 """
 
 from __future__ import annotations
@@ -92,9 +107,10 @@ LOCAL_SPEED_MPS = 13.5
 """Free-flow speed on local streets (49 km/h)."""
 ORGANIC_LOCAL_SPEED_MPS = 15.0
 """Free-flow speed on the organic city's one-lane roads."""
-CURVE_DECEL_MPS2 = 2.8
-"""Deceleration drivers plan with when they slow down for a curve ahead (how early they brake)."""
-CAR_SPEED_FACTOR = (0.85, 1.12)
+CURVE_DECEL_MPS2 = 2.0
+"""Deceleration drivers plan with when they slow down for a curve ahead (how early they brake; was 2.8, late and
+hard braking before turns; ``traffic.LOOKAHEAD_POINTS`` covers the 85 m this needs from arterial speed)."""
+CAR_SPEED_FACTOR = (0.92, 1.08)
 """Car drivers' speed preference, a factor on the allowed speed (uniform range)."""
 CAR_ACCEL_MPS2 = (1.8, 2.8)
 """IDM maximum acceleration a of cars (the other vehicle classes keep theirs, in ``agents.VEHICLE_CLASSES``)."""
@@ -103,8 +119,12 @@ SPAWN_GAP_M = 25.0
 """Smallest gap between two vehicles placed on a lane."""
 SPAWN_MEAN_EXTRA_M = 110.0
 """Mean of the exponential extra gap (divided by the scene's traffic density)."""
-START_SPEED_SHARE = (0.7, 1.0)
-"""Initial speed as a share of the route's allowed speed at the start (uniform range)."""
+ORGANIC_SPAWN_MEAN_EXTRA_M = 140.0
+"""The same in the organic city: its one-lane roads meet three-phase signals (red two thirds of the time), so the
+grid's demand queued there (most moving vehicles ended 6 s later behind a red-light queue)."""
+START_SPEED_SHARE = (0.85, 1.0)
+"""Initial speed as a share of the driver's desired speed at the start (uniform range; before: of the allowed speed
+capped at 10 m/s, so most vehicles were still accelerating at the first keyframes)."""
 
 GREEN_TWO_PHASE_S = (9.0, 15.0)
 """Green time per phase at two-phase signals."""
@@ -149,9 +169,9 @@ ARTERIAL_LOCAL_SIGNAL_SHARE = 0.15
 """Share of grid arterial x local junctions with signals (the others: the local street stops)."""
 ALL_STOP_SHARE = 0.1
 """Share of grid local-street junctions with all-way stops (then minor-road stops, then yield)."""
-MINOR_STOP_SHARE = 0.45
+MINOR_STOP_SHARE = 0.15
 
-STRAIGHT_WEIGHT = 1.6
+STRAIGHT_WEIGHT = 1.7
 """Route-choice weight of going straight on at a junction (left 1.0, right 1.2, ring 1.0)."""
 
 ORGANIC_STRAIGHT_WEIGHT = 1.6
@@ -168,5 +188,14 @@ DEADLOCK_S = 1.5
 """Vehicles refused for longer than this by conflicts alone are let through (patience at yields)."""
 COMMIT_DECEL_MPS2 = 4.0
 """A vehicle that cannot stop before a junction item at this deceleration keeps its reservation (right of way)."""
+GAP_MARGIN_S = 2.0
+"""Gap acceptance: a vehicle takes a junction item only if it can clear each conflict zone (from its speed, at its
+IDM acceleration) this long before any higher-priority vehicle (``traffic.priority_ranks``) due at the conflicting
+item gets there, as drivers at stop signs, yields and left turns wait for a gap instead of cutting in front of
+main-road traffic, which then had to brake."""
+GAP_HORIZON_S = 12.0
+"""... looking at the higher-priority vehicles due at their next item within this time (distance over speed)."""
+GAP_MIN_SPEED_MPS = 2.0
+"""... counting only vehicles faster than this (a queue standing at a red light is not arriving)."""
 CLEAR_MARGIN_M = 1.0
 """A vehicle stops blocking a conflicting item once its rear is this far past their shared zone."""

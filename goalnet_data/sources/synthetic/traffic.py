@@ -9,8 +9,10 @@ speed ``v``. At every step (``dt``):
   curve's speed with comfortable braking;
 - before entering a *junction item* (a connector or roundabout ring piece) a vehicle must reserve it. It
   asks once within a braking-dependent distance of the item: a red light (or a yellow it can stop for)
-  refuses, a stop sign refuses until the vehicle has stood at the line for a second, and any conflicting
-  item reserved by someone else refuses (yielding). A refused item is a stopped obstacle at its entry;
+  refuses, a stop sign refuses until the vehicle has stood at the line for a second, any conflicting
+  item reserved by someone else refuses (yielding), and a lower-priority vehicle (``priority_ranks``) is refused
+  while it could not clear the conflict zone :data:`calibration.GAP_MARGIN_S` before a higher-priority vehicle
+  approaching a conflicting item gets there (gap acceptance). A refused item is a stopped obstacle at its entry;
   a reservation is released once the vehicle has left the item. Vehicles refused for longer than
   :data:`calibration.DEADLOCK_S` by conflicts alone are let through;
 - IDM gives the acceleration from the free-road term and the closest obstacle (leader, refused item,
@@ -32,7 +34,7 @@ from goalnet_data.sources.synthetic.simmap import SimMap
 
 Array = NDArray[np.float64]
 
-LOOKAHEAD_POINTS = 110
+LOOKAHEAD_POINTS = 170
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,15 +82,15 @@ class TrafficResult:
 def priority_ranks(sm: SimMap) -> NDArray[np.int8]:
     """(K,) right of way of each lane as a junction item: a reservation of a lower rank gives way to a higher one.
 
-    0: entered from a stop sign or yield line; 1: a left turn under a signal (it yields to oncoming traffic
-    of its phase); 2: everything else (uncontrolled main-road movements, ring lanes, straight or right under a
-    signal). Equal ranks are served in reservation order.
+    0: entered from a stop sign or yield line; 1: a left turn under a signal or from an uncontrolled road (it
+    yields to oncoming traffic); 2: everything else (uncontrolled main-road straight and right movements, ring
+    lanes, straight or right under a signal). Equal ranks are served in reservation order.
     """
     out = np.full(len(sm.length_m), 2, dtype=np.int8)
     for k, lane in enumerate(sm.network.lanes):
         if sm.control[k] in (StopLineType.STOP_SIGN, StopLineType.YIELD):
             out[k] = 0
-        elif sm.light[k] >= 0 and lane.turn == Turn.LEFT:
+        elif lane.turn == Turn.LEFT:
             out[k] = 1
     return out
 
@@ -190,6 +192,24 @@ def simulate(
         """Vehicle j is on ``item`` or too close to stop before it."""
         to_go = float(entry[j, item]) - (s[j] + half[j])
         return bool(to_go < v[j] * v[j] / (2 * C.COMMIT_DECEL_MPS2) + 1.0)
+
+    def gap_free(i: int, lane: int, d: float, arriving: dict[int, list[int]]) -> bool:
+        """Gap acceptance: vehicle i (``d`` before ``lane``) can clear each conflict zone in time.
+
+        Each higher-priority vehicle arriving on a conflicting item must reach it at least
+        :data:`calibration.GAP_MARGIN_S` after vehicle i has cleared the zone (from its speed, at its IDM acceleration).
+        """
+        a_i = float(drivers.accel_mps2[i])
+        for c in sm.conflicts[lane]:
+            if rank[c] <= rank[lane] or c not in arriving:
+                continue
+            dist = max(d, 0.0) + sm.conflict_exit_m[lane, c] + 2 * half[i] + C.CLEAR_MARGIN_M
+            t_clear = (-v[i] + np.sqrt(v[i] * v[i] + 2 * a_i * dist)) / a_i
+            for j in arriving[c]:
+                if j != i and (float(entry[j, c]) - (s[j] + half[j])) / v[j] < t_clear + C.GAP_MARGIN_S:
+                    return False
+        return True
+
     for step in range(1, n_steps + 1):
         t_abs = t0_abs_s + times[step - 1]
         idx = np.clip((s / ROUTE_STEP_M).astype(np.int64), 0, n_pts - 1)
@@ -209,6 +229,14 @@ def simulate(
         lead_v = np.where(np.isfinite(lead_gap), v[lead], 0.0)
         # ---- gates (junction reservations)
         gate_gap = np.full(n_agents, np.inf)
+        # vehicles approaching their next junction item without a reservation yet: lower-priority drivers only
+        # go into a gap (gap acceptance), not in front of a higher-priority vehicle arriving soon
+        arriving: dict[int, list[int]] = {}
+        for i in range(n_agents):
+            if active[i] and ptr[i] < len(items[i]) and v[i] > C.GAP_MIN_SPEED_MPS:
+                e_next, lane_next, _ = items[i][ptr[i]]
+                if lane_next not in held[i] and e_next - (s[i] + half[i]) < v[i] * C.GAP_HORIZON_S:
+                    arriving.setdefault(lane_next, []).append(i)
         order = np.argsort(
             [items[i][ptr[i]][0] - s[i] if ptr[i] < len(items[i]) else np.inf for i in range(n_agents)],
             kind="stable",
@@ -281,6 +309,8 @@ def simulate(
                     closed = True
                     if v[i] < 0.5:
                         wait_timer[i] += dt_s
+                if not closed and not gap_free(i, lane, d, arriving):
+                    closed = True
             if closed:
                 gate_gap[i] = d - 0.5
             else:

@@ -282,6 +282,7 @@ class _SceneMaker:
         )
         near = d2 < cfg.spawn_radius_m**2
         density = cfg.traffic_density * float(rng.uniform(0.6, 1.4))
+        mean_extra = C.ORGANIC_SPAWN_MEAN_EXTRA_M if cfg.style == CityStyle.ORGANIC else C.SPAWN_MEAN_EXTRA_M
         starts: list[tuple[int, float]] = []
         ego_lane, ego_s = int(ego_route.lane[0]), float(ego_route.s_in_lane[0])
         for lane in self.road_lanes:
@@ -293,7 +294,7 @@ class _SceneMaker:
             while s < hi:
                 if not (lane == ego_lane and abs(s - ego_s) < 14.0):
                     starts.append((int(lane), s))
-                s += C.SPAWN_GAP_M + float(rng.exponential(C.SPAWN_MEAN_EXTRA_M / density))
+                s += C.SPAWN_GAP_M + float(rng.exponential(mean_extra / density))
         n = 1 + len(starts)
         veh = sample_vehicles(rng, n, ego=True, ego_size_m=EGO_SIZE_M)
         routes = [ego_route]
@@ -316,7 +317,11 @@ class _SceneMaker:
             keeps_right=veh.category == "vehicle.bicycle",
         )
         t_abs0 = index * 41.3 + cfg.seed * 7.1
-        start_v = np.array([min(float(r.speed_mps[0]), 10.0) for r in routes]) * rng.uniform(*C.START_SPEED_SHARE, n)
+        # near the driver's desired speed at the start (the allowed speed times its factor), below its top speed
+        start_v = np.array([float(r.speed_mps[0]) for r in routes]) * np.minimum(
+            rng.uniform(*C.START_SPEED_SHARE, n) * veh.speed_factor, veh.max_speed_mps / C.ARTERIAL_SPEED_MPS
+        )
+        start_v = np.minimum(start_v, veh.max_speed_mps)
         focus = ego_route.xy[min(int(100.0 / ROUTE_STEP_M), len(ego_route.xy) - 1)]
         crossers = crossing_pedestrians(
             rng, net, focus, 90.0, int(rng.integers(cfg.crossers[0], cfg.crossers[1] + 1)), duration,
