@@ -8,7 +8,10 @@ for bit (the tests compare both on adversarial inputs). The module is imported o
 
 from __future__ import annotations
 
+import hashlib
 import os
+import warnings
+from pathlib import Path
 from types import ModuleType
 
 _ENV = "GOALNET_NO_EXT"
@@ -25,8 +28,31 @@ def kernels() -> ModuleType | None:
         except ImportError:
             _loaded.append(None)
         else:
-            _loaded.append(_kernels)
+            _loaded.append(_kernels if _current(_kernels) else None)
     return _loaded[0]
+
+
+def _current(module: ModuleType) -> bool:
+    """False (with a warning) when a source checkout's ``_kernels.c`` is not the source the module was built from.
+
+    An editable install or ``build_ext --inplace`` leaves the compiled module behind when the C source changes
+    (a ``git pull``): its functions could then compute something else than the numpy code beside them. A wheel
+    ships no C source, so there is nothing to compare.
+    """
+    source = Path(__file__).with_name("_kernels.c")
+    built = getattr(module, "SOURCE_SHA256", "")
+    if not built or not source.is_file():
+        return True
+    if hashlib.sha256(source.read_bytes()).hexdigest() == built:
+        return True
+    where = getattr(module, "__file__", module.__name__)
+    warnings.warn(
+        f"{where}: built from another version of {source.name}; using the numpy code (rebuild with "
+        "`pip install -e .` or `python setup.py build_ext --inplace`)",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+    return False
 
 
 def backend() -> str:

@@ -1,5 +1,7 @@
 from typing import Any
 
+SOURCE_SHA256: str
+
 def project(
     b: int, t: int, s: int, l: int, q: Any, origin: Any, seg_start: Any, seg_vec: Any, seg_len: Any, cum: Any,
     n_valid: Any, extend_ends: bool, along: Any, cross: Any, segment: Any, /,

@@ -8,9 +8,11 @@ above the minimum length, coordinates whose squares overflow, signed zeros, one-
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -221,3 +223,20 @@ def test_kernel_rejects_inconsistent_buffers() -> None:
         k.project(b, t, s, n + 1, *args)
     with pytest.raises((TypeError, BufferError)):  # outputs must be writable
         k.project(b, t, s, n, *args[:8], np.empty((b, t)).tobytes(), *args[9:])
+
+
+def test_a_module_built_from_other_source_is_refused() -> None:
+    """A checkout whose _kernels.c changed after the build (git pull, no rebuild) runs the numpy code, warned."""
+    import types
+
+    source = Path(_ext.__file__).with_name("_kernels.c")
+    current = hashlib.sha256(source.read_bytes()).hexdigest()
+    stale = types.ModuleType("_kernels")
+    stale.SOURCE_SHA256 = "0" * 64  # type: ignore[attr-defined]
+    with pytest.warns(RuntimeWarning, match="another version of _kernels.c"):
+        assert not _ext._current(stale)
+    fresh = types.ModuleType("_kernels")
+    fresh.SOURCE_SHA256 = current  # type: ignore[attr-defined]
+    assert _ext._current(fresh)
+    if BUILT and os.environ.get("GOALNET_NO_EXT", "") in ("", "0"):  # the module this checkout built is current
+        assert _ext.kernels() is not None
