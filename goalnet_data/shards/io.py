@@ -115,7 +115,10 @@ class ShardFileWriter:
         self._buffered += table.num_rows
         self.rows += table.num_rows
         if self._buffered >= self._batch_rows:
-            merged = pa.concat_tables(self._buffer).combine_chunks()
+            # no combine_chunks of the whole buffer: that copied every buffered row into one fresh allocation (a
+            # ladder-map build spent 3.4 s of 9 on first-touch pages for 550 MB); _write makes each batch contiguous,
+            # on the writer thread. The file depends only on the sequence of tables added (as before).
+            merged = pa.concat_tables(self._buffer)
             full = (merged.num_rows // self._batch_rows) * self._batch_rows
             self._emit([merged.slice(start, self._batch_rows) for start in range(0, full, self._batch_rows)])
             rest = merged.slice(full)
