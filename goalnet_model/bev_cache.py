@@ -89,11 +89,6 @@ class BevCache:
     def __contains__(self, key: object) -> bool:
         return key in self._slot
 
-    def store(self, keys: list[int], image: NDArray[np.float32]) -> NDArray[np.bool_]:
-        """Keep the (B, C, P, P) rasters of ``keys`` (B,) while the budget allows; which keys are now stored."""
-        self._store(keys, image)
-        return np.array([k in self._slot for k in keys], dtype=bool)
-
     def lookup(self, keys: NDArray[np.int64], pending: dict[int, NDArray[np.float32]]) -> NDArray[np.float32]:
         """The (B, C, P, P) rasters of ``keys``: decoded from the cache, or popped from ``pending``.
 

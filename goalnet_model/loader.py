@@ -344,12 +344,11 @@ class ShardStream(IterableDataset[Batch]):
         cache = self._bev_cache
         keys = np.asarray(rb.column(ROW_KEY).to_numpy(), dtype=np.int64)
         todo = np.flatnonzero([int(k) not in cache and int(k) not in self._bev_pending for k in keys.tolist()])
-        if len(todo):
-            cache.misses += len(todo)
-            image = render_bev(self.bev, pa.Table.from_batches([rb]).take(pa.array(todo)))
-            stored = cache.store(keys[todo].tolist(), image)
-            for i in np.flatnonzero(~stored).tolist():
-                self._bev_pending[int(keys[todo[i]])] = image[i]
+        if len(todo):  # all misses: the cache renders them once and stores what its budget allows
+            image = cache.rasters(pa.Table.from_batches([rb]).take(pa.array(todo)), keys[todo], render_bev)
+            for i, k in enumerate(keys[todo].tolist()):
+                if k not in cache:
+                    self._bev_pending[k] = image[i]
         if all(int(k) in cache for k in keys.tolist()):
             self._bev_done.add((shard, b))
         if narrow is None:

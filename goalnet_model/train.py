@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from goalnet_data.config import KinematicsConfig
 from goalnet_data.errors import GoalnetError
 from goalnet_data.pipeline.config import kinematics_of
 from goalnet_data.shards import schema as S
@@ -197,8 +198,10 @@ def _train(
             "resume on the data it was trained on"
         )
     bev = cfg.model.bev if cfg.model.kind.uses_bev else None
-    # the observation noise follows the estimator the shards' acceleration was made with
-    kinematics = kinematics_of(f"{shards}: manifest pipeline", dict(dataset.manifest.pipeline.config))
+    # the observation noise follows the estimator the shards' acceleration was made with (read only when used)
+    kinematics = KinematicsConfig()
+    if cfg.observation_noise_m > 0:
+        kinematics = kinematics_of(f"{shards}: manifest pipeline", dict(dataset.manifest.pipeline.config))
     local_batch = ranks.local_batch(cfg.batch_size)  # after a resume: the checkpoint's global batch
     train_stream = ShardStream(
         shards,
